@@ -1,0 +1,35 @@
+"""The toolbox's own exception and warning types.
+
+Every error a user can cause names *where* it happened: the file, table and key of a
+model or design file, the actuator and time of a singular configuration, or the solver
+status of a failed synthesis.
+"""
+
+
+class ArisError(Exception):
+    """Base class of every error raised by aris-ctrl."""
+
+
+class ModelFileError(ArisError, ValueError):
+    """A model file is malformed: names the file, the table, the key and what was expected."""
+
+    def __init__(self, path, table, key, expected):
+        self.path, self.table, self.key, self.expected = str(path), table, key, expected
+        where = f"[{table}]" if table else "top level"
+        super().__init__(f"{self.path}: {where} key '{key}': {expected}")
+
+
+class ModelFileWarning(UserWarning):
+    """A model-file value was accepted after a correction (e.g. a DCM re-orthonormalized)."""
+
+
+class FullExtensionError(ArisError):
+    """A linkage reached (or came within the margin of) its singular, fully extended pose."""
+
+
+class SingularConfigurationError(ArisError):
+    """A configuration at which a linkage Jacobian is singular was requested."""
+
+
+class SynthesisError(ArisError):
+    """A controller synthesis failed; carries the best gamma found and the solver status."""
