@@ -626,8 +626,6 @@ def test_block_solve_rejects_bad_input():
         block_solve(ca.SX(3, 3), ca.SX.sym("b", 3))
 
 
-@pytest.mark.xfail(strict=True, reason="kane._col turns SX entries of a list into NaN "
-                   "(np.asarray(v, dtype=float)); reported, fix: ca.vertcat for SX lists")
 def test_force_given_as_list_with_symbolic_entry():
     """A pendulum (mass 2, length 1) pulled down by a symbolic force F given as a Python
     list: Lagrange gives M = m L², f = −F L sin q."""
