@@ -1,0 +1,447 @@
+"""The ARIS truth model and nonlinear Kane model, built with :mod:`aris_ctrl.kane`.
+
+Frames and conventions
+----------------------
+* ``S``: the stator (station) frame of the model file; its origin is where the flotor's
+  mass centre sits at home.  The engine's base frame N is S.
+* ``H``: the flotor's *home* frame, fixed in the stator, equal to the flotor frame F when
+  all 48 angles are zero.  Translations and stator accelerations are given in H axes, so
+  "x" is the rack's own x axis.
+* Flotor pose: ``r`` (3) — displacement of the flotor mass centre from home, H axes, ft;
+  ``theta`` (3) — body-fixed 1-2-3 angles (roll, pitch, yaw) taking H into F, rad.
+* Independent generalized speeds (the state's rates): ``u_s = [v; w]`` — ``v`` the flotor
+  mass-centre velocity relative to the stator in H axes (so v = ṙ), ``w`` the flotor's
+  angular velocity relative to the stator in F axes.  The reference instead takes actuator
+  1's six joint rates; the flotor twist has no singularity when linkage 1 is singular and is
+  what a control engineer wants as states.
+* Simulation state ``x = [r, theta, v, w]`` (12).
+
+The linkage (reference §4.1, with the prose and eq. 12–17 where eq. 1–6 and 18 disagree)
+---------------------------------------------------------------------------------------
+For linkage i (angles ``q[6n:6n+6]`` = Q(1+6n) … Q(6+6n)):
+
+  S_i  fixed in S (``stator_dcm``)
+  R_i  = S_i turned by Q4 about S_i3     (eq. 1)
+  Q_i  = R_i turned by Q5 about R_i2     (eq. 2 prints SIMPROT(Sa, Ra, 2, Q5): typo)
+  P_i  = Q_i turned by Q6 about Q_i1     (eq. 3 prints axis 2: typo)    pushrod
+  T_i  = P_i turned by Q2 about P_i1     (eq. 4 prints axis 2: typo)
+  A_i  = T_i turned by Q3 about T_i3     (eq. 5 prints axis 2: typo)    arm
+  F_i  = A_i turned by −Q1 about A_i3    (A turns by +Q1 about F3 rel. F; eq. 6, 17, 19)
+  F    = F_i · (``flotor_dcm``)ᵀ                                         flotor
+  (eq. 18 prints W_Aa_Pa = U2·Pa2 + U3·Ta3; the prose and eq. 15 say Pa1.)
+
+Points: O_i (lower stinger, fixed in S), A2 = O + P·upper_stinger (upper stinger),
+Po = O + P·pushrod_com, F1 = A2 + A·cross_flexure (cross flexure),
+Ao = A2 + A·arm_com, A3 = A2 + A·coil_point (Lorentz coil), Fo = F1 + F_i·flotor_com.
+
+Loads: torsional springs and dampers at every joint as generalized forces −k q − c q̇
+(an exact potential ½ k q², so energy is conserved; the reference's TORQUE form, eq. 56–60,
+is the same at home where the gimbal axes are orthogonal); the coil force (input, lbf)
+along the stator-fixed ``coil_direction`` at A3; the direct disturbance, a force at a
+flotor point plus a torque; the indirect disturbance, the stator's translational and
+angular acceleration (its angular velocity, ~1e-3 rad/s on orbit, is neglected).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import kane
+from .params import Model
+
+__all__ = [
+    "CHAIN",
+    "ArisPlant",
+    "TruthModel",
+    "build_plant",
+    "build_truth",
+    "euler123",
+    "INPUT_NAMES",
+    "STATE_NAMES",
+]
+
+#: The linkage as data: (child, parent, axis, joint index within the linkage, sign).
+#: Both the symbolic engine pass and the plain forward kinematics interpret this table.
+CHAIN = (
+    ("R", "S", 3, 3, 1.0),
+    ("Q", "R", 2, 4, 1.0),
+    ("P", "Q", 1, 5, 1.0),
+    ("T", "P", 1, 1, 1.0),
+    ("A", "T", 3, 2, 1.0),
+    ("Fi", "A", 3, 0, -1.0),
+)
+
+STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
+
+
+def INPUT_NAMES(n_act: int) -> tuple:
+    """Names of the plant's input vector: coil forces, direct and indirect disturbances."""
+    return (tuple(f"f_act{i + 1}" for i in range(n_act))
+            + ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z")
+            + ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z"))
+
+
+def euler123(theta) -> ca.SX:
+    """DCM of body-fixed 1-2-3 angles: columns are the turned frame's axes in the original."""
+    return ca.mtimes([kane.rot(1, theta[0]), kane.rot(2, theta[1]), kane.rot(3, theta[2])])
+
+
+def _vee_jacobian(R: ca.SX, q: ca.SX) -> ca.SX:
+    """Columns j: vee(Rᵀ ∂R/∂q_j) — the body-axes angular velocity per unit q̇_j."""
+    cols = []
+    for j in range(q.size1()):
+        W = ca.mtimes(R.T, ca.jacobian(ca.vec(R), q[j]).reshape((3, 3)))
+        cols.append(ca.vertcat(W[2, 1], W[0, 2], W[1, 0]))
+    return ca.horzcat(*cols)
+
+
+def chain_kinematics(lk, qi, R_S=None):
+    """Plain forward kinematics of one linkage (no velocities).
+
+    Parameters
+    ----------
+    lk : params.Linkage
+    qi : SX, 6 × 1
+        The linkage's angles, reference order.
+
+    Returns
+    -------
+    dict
+        DCMs ``R_S``, ``R_R`` … ``R_F`` (columns: unit vectors in S) and positions (in S)
+        ``O``, ``A2``, ``Po``, ``F1``, ``Ao``, ``A3``, ``Fo``.
+    """
+    R = {"S": ca.SX(lk.R_S_Si)}
+    for child, parent, axis, j, sign in CHAIN:
+        R[child] = ca.mtimes(R[parent], kane.rot(axis, sign * qi[j]))
+    R["F"] = ca.mtimes(R["Fi"], ca.SX(lk.flotor_dcm.T))
+    O = ca.SX(lk.lower_stinger.reshape(3, 1))
+
+    def at(frame, base, v):
+        return base + ca.mtimes(R[frame], ca.SX(np.asarray(v).reshape(3, 1)))
+
+    A2 = at("P", O, lk.upper_stinger)
+    F1 = at("A", A2, lk.cross_flexure)
+    pts = dict(O=O, A2=A2, Po=at("P", O, lk.pushrod_com), F1=F1, Ao=at("A", A2, lk.arm_com),
+               A3=at("A", A2, lk.coil_point), Fo=at("Fi", F1, lk.flotor_com))
+    return {**{"R_" + k: v for k, v in R.items()}, **pts}
+
+
+def chain_inverse(lk, p_Fo: ca.SX, R_F: ca.SX, branch: float):
+    """Closed-form inverse kinematics of one linkage.
+
+    Given the flotor pose (mass centre ``p_Fo`` and DCM ``R_F``, in S), the cross flexure F1
+    and its axis are known; the arm turns about that axis by Q1 until the upper stinger is
+    one pushrod length from O (``a cos Q1 + b sin Q1 = c``, two roots; ``branch`` ±1 picks
+    the one continuous from home); the pushrod then points at the upper stinger, which fixes
+    Q2, Q3 (upper stinger) and, through the 3-2-1 sequence, Q4, Q5, Q6 (lower stinger).
+
+    Returns
+    -------
+    q : SX, 6 × 1
+    reach : SX scalar
+        ``c / √(a² + b²)``: |reach| < 1 reachable, = 1 at the singular (fully extended or
+        folded) configuration; the angles are clipped there instead of becoming NaN.
+    transmission : SX scalar
+        ``P2 · A2 = cos Q2 cos Q3``, the cosine of the angle between the pushrod and the
+        direction in which the arm swings about the cross flexure: 1 at home, 0 where the
+        chain Jacobian is singular (arm and pushrod collinear: fully extended or folded).
+    length : SX scalar
+        |O F1|, the linkage's stator-to-flotor span, ft.
+    """
+    R_Fi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
+    F1 = p_Fo - ca.mtimes(R_Fi, ca.SX(lk.flotor_com.reshape(3, 1)))
+    w = ca.mtimes(R_Fi.T, F1 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→F1, F_i axes
+    c1, c2, c3 = (float(x) for x in lk.cross_flexure)
+    Lp = lk.pushrod_length
+    # A2 = F1 − A c, A = F_i rot3(Q1);  |w − rot3(Q1) c|² = Lp²
+    a = w[0] * c1 + w[1] * c2
+    b = w[1] * c1 - w[0] * c2
+    rhs = 0.5 * (ca.dot(w, w) + c1 * c1 + c2 * c2 + c3 * c3 - Lp * Lp) - w[2] * c3
+    rho = ca.sqrt(a * a + b * b)
+    reach = rhs / rho
+    q1 = ca.atan2(b, a) + branch * ca.acos(ca.fmin(1.0, ca.fmax(-1.0, reach)))
+    q1 = ca.atan2(ca.sin(q1), ca.cos(q1))
+    R_A = ca.mtimes(R_Fi, kane.rot(3, q1))
+    A2 = F1 - ca.mtimes(R_A, ca.SX(lk.cross_flexure.reshape(3, 1)))
+    d = ca.mtimes(R_A.T, A2 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→A2, A axes
+    # rot3(−Q3) rot1(−Q2) (0, Lp, 0) = (Lp cQ2 sQ3, Lp cQ2 cQ3, −Lp sQ2) = d
+    q2 = ca.atan2(-d[2], ca.sqrt(d[0] * d[0] + d[1] * d[1]))
+    q3 = ca.atan2(d[0], d[1])
+    R_P = ca.mtimes([R_A, kane.rot(3, -q3), kane.rot(1, -q2)])
+    M = ca.mtimes(ca.SX(lk.R_S_Si).T, R_P)  # = rot3(Q4) rot2(Q5) rot1(Q6)
+    q4 = ca.atan2(M[1, 0], M[0, 0])
+    q5 = ca.atan2(-M[2, 0], ca.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2))
+    q6 = ca.atan2(M[2, 1], M[2, 2])
+    transmission = ca.cos(q2) * ca.cos(q3)  # P2 · A2: 1 at home, 0 when singular
+    return ca.vertcat(q1, q2, q3, q4, q5, q6), reach, transmission, ca.norm_2(w)
+
+
+def _home_branch(lk, p0, R0) -> float:
+    """Pick the inverse-kinematics root that gives Q1 = 0 at home."""
+    for branch in (1.0, -1.0):
+        q = chain_inverse(lk, ca.SX(p0.reshape(3, 1)), ca.SX(R0), branch)[0]
+        if abs(float(ca.evalf(q[0]))) < 1e-6:
+            return branch
+    raise ValueError(f"actuator {lk.index}: no inverse-kinematics root passes through home")
+
+
+@dataclass
+class ArisPlant:
+    """The nonlinear ARIS model as CasADi Functions (built once per model variant).
+
+    Attributes
+    ----------
+    model : params.Model
+    n_act : int
+        Number of actuators (linkages).
+    rhs : casadi.Function
+        ``(x[12], w[n_act+12], k[6n], c[6n], r_d[3], d_frame) → ẋ[12]``: the simulation
+        right-hand side; ``w`` is ordered as :func:`INPUT_NAMES` (coil forces lbf, direct
+        force lbf and torque lbf·ft, stator acceleration ft/s² and angular acceleration
+        rad/s², all in H axes except the direct force/torque, which are in F axes when
+        ``d_frame`` = 0 and in H axes when 1); ``r_d`` is the direct force's point of
+        application relative to the mass centre, F axes, ft.
+    inverse : casadi.Function
+        ``(x[12]) → (q[6n], reach[n], transmission[n], length[n])``: the 48 angles on the
+        home branch and each linkage's singularity measures (see :func:`chain_inverse`).
+    outputs : casadi.Function
+        ``(x, w, k, c, r_d, d_frame) → (q, reach, transmission, length, closure, energy,
+        kinetic, position_S, udot)``: closure is each chain's forward-kinematics residual
+        (ft or DCM element), energy kinetic + spring (ft·lbf), udot the twist rate.
+    dynamics : casadi.Function
+        ``(q[6n], u_s[6], w, k, c, r_d, d_frame) → (M[6×6], f[6])``: Kane's reduced equations.
+    constraint_matrix : casadi.Function
+        ``q → A_rs`` ((6n−6) × 6).
+    kane : kane.KaneEquations
+        The symbolic equations (for inspection).
+    """
+
+    model: Model
+    n_act: int
+    rhs: ca.Function
+    inverse: ca.Function
+    outputs: ca.Function
+    dynamics: ca.Function
+    constraint_matrix: ca.Function
+    kane: kane.KaneEquations
+    home_position: np.ndarray
+    R_S_H: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def input_names(self):
+        return INPUT_NAMES(self.n_act)
+
+    def default_parameters(self):
+        """(k, c, r_d, d_frame) from the model file and the reference's test point."""
+        k = np.concatenate([lk.stiffness for lk in self.model.linkages])
+        c = np.concatenate([lk.damping for lk in self.model.linkages])
+        return k, c, np.array([0.5, 0.5, 0.5]), 0.0
+
+
+def _flotor_twist_map(R_H: np.ndarray, R_F: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
+    """Jacobian (6 × len(q)) of the flotor twist [v in H axes; ω in F axes] wrt q̇."""
+    Jv = ca.mtimes(ca.SX(R_H.T), ca.jacobian(p, q))
+    return ca.vertcat(Jv, _vee_jacobian(R_F, q))
+
+
+def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.ndarray,
+                  f_d, t_d, r_d, d_frame):
+    """Direct disturbance: a force at flotor point r_d (F axes) plus a torque, with
+    components in F (d_frame = 0) or in H (d_frame = 1)."""
+    P = ks.point_fixed_in(F, Fo, r_d, "P_d")
+    RH = ca.SX(R_H)
+    ks.force(P, (1 - d_frame) * F.express(f_d) + d_frame * ca.mtimes(RH, f_d))
+    ks.torque(F, (1 - d_frame) * F.express(t_d) + d_frame * ca.mtimes(RH, t_d))
+
+
+def _pose_kinematics(x: ca.SX, R_H: np.ndarray, p0: np.ndarray):
+    """Flotor mass centre (S), DCM, and ẋ's kinematic half from the 12-state."""
+    r, th, v, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    E = _vee_jacobian(euler123(th), th)  # ω_F = E θ̇
+    R_F = ca.mtimes(ca.SX(R_H), euler123(th))
+    p = ca.SX(p0.reshape(3, 1)) + ca.mtimes(ca.SX(R_H), r)
+    return p, R_F, ca.vertcat(v, ca.solve(E, w))
+
+
+def build_plant(model: Model) -> ArisPlant:
+    """Build the nonlinear ARIS model for ``model`` (any number of linkages ≥ 1).
+
+    The 6n angles are the generalized coordinates; the speeds are the flotor twist u_s (6)
+    and the joint rates of linkages 2…n (the 6n − 6 dependent speeds).  Linkage 1's joint
+    rates follow from the twist through its chain Jacobian J_1 (its kinematic differential
+    equations); the other linkages' rates are made dependent by the velocity constraints
+    J_i q̇_i − u_s = 0 (the reference's eq. 66–71: every chain gives the flotor the same
+    velocity and angular velocity), so A_rs is the stack of J_i⁻¹ — solved block by block.
+    """
+    n_act = model.n_actuators
+    links = model.linkages
+    p0, R_H = model.home_pose()
+    q = ca.SX.sym("q", 6 * n_act)
+    u = ca.SX.sym("u", 6 * n_act)
+    t = ca.SX.sym("t")
+    w_in = ca.SX.sym("w", n_act + 12)
+    kq = ca.SX.sym("k", 6 * n_act)
+    cq = ca.SX.sym("c", 6 * n_act)
+    r_d = ca.SX.sym("r_d", 3)
+    d_frame = ca.SX.sym("d_frame")
+    f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
+    a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
+
+    fk = [chain_kinematics(lk, q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
+    J = [_flotor_twist_map(R_H, fk[i]["R_F"], fk[i]["Fo"], q[6 * i:6 * i + 6])
+         for i in range(n_act)]
+
+    u_s = u[0:6]
+    ks = kane.KaneSystem(q, u, t)
+    qd1 = kane.block_solve(J[0], u_s)
+    # q̈_1 = J_1⁻¹ (u̇_s − J̇_1 q̇_1): differentiate J_1, not its inverse
+    V = ca.SX.sym("V", 6)
+    J1dot_qd = ca.substitute(ca.jtimes(ca.mtimes(J[0], V), q[0:6], V), V, qd1)
+    qdd1 = kane.block_solve(J[0], ks.ud[0:6] - J1dot_qd)
+    ks.kinematic_equations(ca.vertcat(qd1, u[6:]), ca.vertcat(qdd1, ks.ud[6:]))
+    if n_act > 1:
+        B = ca.SX(6 * (n_act - 1), 6 * n_act)
+        for i in range(1, n_act):
+            rows = list(range(6 * (i - 1), 6 * i))
+            B[rows, list(range(6))] = -ca.SX.eye(6)
+            B[rows, list(range(6 * i, 6 * i + 6))] = J[i]
+        ks.constrain(dependent=range(6, 6 * n_act), B=B)
+    RH = ca.SX(R_H)
+    ks.base_motion(acc_origin=ca.mtimes(RH, a_s), alpha=ca.mtimes(RH, al_s))
+
+    # linkages: pushrod and arm bodies, coil forces
+    for i, lk in enumerate(links):
+        qi = q[6 * i:6 * i + 6]
+        fr = {"S": ks.fixed_frame(ks.N, f"S{i + 1}", lk.R_S_Si)}
+        for child, parent, axis, j, sign in CHAIN[:5]:
+            fr[child] = ks.simprot(fr[parent], f"{child}{i + 1}", axis, sign * qi[j])
+        O = ks.point("O", ca.SX(lk.lower_stinger.reshape(3, 1)), ca.SX.zeros(3, 1),
+                     ca.SX.zeros(3, 1))
+        A2 = ks.point_fixed_in(fr["P"], O, lk.upper_stinger, f"A2_{i + 1}")
+        Po = ks.point_fixed_in(fr["P"], O, lk.pushrod_com, f"Po_{i + 1}")
+        Ao = ks.point_fixed_in(fr["A"], A2, lk.arm_com, f"Ao_{i + 1}")
+        A3 = ks.point_fixed_in(fr["A"], A2, lk.coil_point, f"A3_{i + 1}")
+        if lk.pushrod.mass or lk.pushrod.inertia.any():
+            ks.body(f"pushrod{i + 1}", fr["P"], Po, lk.pushrod.mass, lk.pushrod.inertia)
+        if lk.arm.mass or lk.arm.inertia.any():
+            ks.body(f"arm{i + 1}", fr["A"], Ao, lk.arm.mass, lk.arm.inertia)
+        ks.force(A3, f_act[i] * ca.SX(lk.coil_direction.reshape(3, 1)))
+
+    # flotor: orientation through linkage 1, kinematics given by the twist directly
+    R_F = fk[0]["R_F"]
+    F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
+    Fo = ks.point("Fo", fk[0]["Fo"], ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
+    ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
+    _flotor_loads(ks, F, Fo, R_H, f_d, t_d, r_d, d_frame)
+    ks.generalized_force(-kq * q - cq * ks.qdot)
+
+    eq = ks.equations()
+    params = [w_in, kq, cq, r_d, d_frame]
+    dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
+                           ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
+
+    # simulation state → angles (closed-form inverse kinematics) → dynamics
+    x = ca.SX.sym("x", 12)
+    p_x, R_x, kin = _pose_kinematics(x, R_H, p0)
+    inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
+    q_x = ca.vertcat(*[v[0] for v in inv])
+    reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
+    M_x, f_x = dynamics(q_x, x[6:12], *params)
+    ud = ca.solve(M_x, f_x)
+    rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
+                      ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
+    inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
+                          ["q", "reach", "transmission", "length"])
+
+    # outputs: closure error of every chain, energies, accelerometer-free flotor acceleration
+    fk_fun = ca.Function("fk", [q], [ca.vertcat(*[ca.vertcat(f["Fo"], ca.vec(f["R_F"]))
+                                                  for f in fk])])
+    chains = fk_fun(q_x)
+    closure = []
+    for i in range(n_act):
+        ci = chains[12 * i:12 * i + 12]
+        closure.append(ca.fmax(ca.norm_inf(ci[0:3] - p_x),
+                               ca.norm_inf(ci[3:12] - ca.vec(R_x))))
+    accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
+    kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
+    kinetic_fun = ca.Function("T", [q, u_s], [kinetic])
+    T_x = kinetic_fun(q_x, x[6:12])
+    V_x = 0.5 * ca.dot(kq * q_x, q_x)
+    outputs = ca.Function(
+        "aris_outputs", [x] + params,
+        [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
+         accel, gap],
+        ["x", "w", "k", "c", "r_d", "d_frame"],
+        ["q", "reach", "transmission", "length", "closure", "energy", "kinetic",
+         "position_S", "udot", "accel", "gap"])
+    return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
+                     dynamics=dynamics, constraint_matrix=A_fun, kane=eq,
+                     home_position=p0, R_S_H=R_H,
+                     info={"n_bodies": len(ks.bodies), "n_q": 6 * n_act, "n_u": 6 * n_act,
+                           "n_constraints": 6 * (n_act - 1)})
+
+
+def _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H):
+    """Accelerometer heads (absolute acceleration, F axes, ft/s²) and coil gaps (ft).
+
+    A head at r (F axes) measures the inertial acceleration of its point: the stator's
+    acceleration field a_S + α_S × p (station angular velocity neglected) plus the
+    acceleration relative to the stator, v̇ + α × r + ω × (ω × r).  The gap of actuator i is
+    the displacement of its coil point A3 from home along the coil's force direction.
+    """
+    RH = ca.SX(R_H)
+    w_F = ca.mtimes(R_x, x[9:12])
+    al_F = ca.mtimes(R_x, ud[3:6]) + ca.mtimes(RH, al_s)
+    accel = []
+    for head in model.accelerometers:
+        r = ca.mtimes(R_x, ca.SX(head.position.reshape(3, 1)))
+        a = (ca.mtimes(RH, ud[0:3] + a_s) + kane.cross(ca.mtimes(RH, al_s), p_x + r)
+             + kane.cross(al_F, r) + kane.cross(w_F, kane.cross(w_F, r)))
+        accel.append(ca.mtimes(R_x.T, a))
+    A3 = ca.Function("A3", [q], [ca.horzcat(*[f["A3"] for f in fk])])
+    A3_home = np.array(A3(np.zeros(q.size1())))
+    A3_x = A3(q_x)
+    gap = [ca.dot(ca.SX(lk.coil_direction.reshape(3, 1)), A3_x[:, i] - A3_home[:, i])
+           for i, lk in enumerate(model.linkages)]
+    return (ca.vertcat(*accel) if accel else ca.SX(0, 1)), ca.vertcat(*gap)
+
+
+@dataclass
+class TruthModel:
+    """The free rigid rack in zero g (reference §3), same state and disturbance inputs as
+    :class:`ArisPlant` (``w`` has only the 12 disturbance components: direct force, torque,
+    stator acceleration, angular acceleration)."""
+
+    model: Model
+    rhs: ca.Function
+    R_S_H: np.ndarray
+    home_position: np.ndarray
+
+
+def build_truth(model: Model) -> TruthModel:
+    """The flotor alone, built with the Kane engine: 6 coordinates (pose), 6 speeds."""
+    p0, R_H = model.home_pose()
+    x = ca.SX.sym("x", 12)
+    w_in = ca.SX.sym("w", 12)
+    r_d = ca.SX.sym("r_d", 3)
+    d_frame = ca.SX.sym("d_frame")
+    pose, u = x[0:6], x[6:12]
+    ks = kane.KaneSystem(pose, u)
+    p, R_F, kin = _pose_kinematics(x, R_H, p0)
+    ks.kinematic_equations(kin)
+    RH = ca.SX(R_H)
+    ks.base_motion(acc_origin=ca.mtimes(RH, w_in[6:9]), alpha=ca.mtimes(RH, w_in[9:12]))
+    F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
+    Fo = ks.point("Fo", p, ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
+    ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
+    _flotor_loads(ks, F, Fo, R_H, w_in[0:3], w_in[3:6], r_d, d_frame)
+    eq = ks.equations()
+    ud = ca.solve(eq.M, eq.f)
+    rhs = ca.Function("truth_rhs", [x, w_in, r_d, d_frame], [ca.vertcat(kin, ud)],
+                      ["x", "w", "r_d", "d_frame"], ["xdot"])
+    return TruthModel(model=model, rhs=rhs, R_S_H=R_H, home_position=p0)
