@@ -1,0 +1,75 @@
+"""Session-wide fixtures: the 48-coordinate model is built once per test run."""
+
+from __future__ import annotations
+
+import warnings
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+
+def _quiet_load(*args, **kwargs):
+    from aris_ctrl.params import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reference's DCM repairs are tested elsewhere
+        return load_model(*args, **kwargs)
+
+
+@pytest.fixture(scope="session")
+def nominal_model():
+    """The nominal model file (moderate stiffness, 1 lbf·ft/rad)."""
+    return _quiet_load()
+
+
+@pytest.fixture(scope="session")
+def low_model():
+    """The nominal model at negligible stiffness (0.001 lbf·ft/rad)."""
+    return _quiet_load(variant="low")
+
+
+@pytest.fixture(scope="session")
+def single_model():
+    """One linkage: an unconstrained 6-DOF chain."""
+    from pathlib import Path
+
+    return _quiet_load(Path(__file__).resolve().parents[1] / "models" / "aris_single.toml")
+
+
+@pytest.fixture(scope="session")
+def nominal_plant(nominal_model):
+    """The 48-coordinate nonlinear model (stiffness is a run-time parameter)."""
+    from aris_ctrl.plant import build_plant
+
+    return build_plant(nominal_model)
+
+
+@pytest.fixture(scope="session")
+def reduced_plant(nominal_model):
+    """The reduced-mass variant (arm and pushrod mass properties zero)."""
+    from aris_ctrl.plant import build_plant
+
+    return build_plant(nominal_model.reduced_mass())
+
+
+@pytest.fixture(scope="session")
+def single_plant(single_model):
+    from aris_ctrl.plant import build_plant
+
+    return build_plant(single_model)
+
+
+@pytest.fixture(scope="session")
+def truth(nominal_model):
+    from aris_ctrl.plant import build_truth
+
+    return build_truth(nominal_model)
+
+
+@pytest.fixture(scope="session")
+def k_low(low_model):
+    import numpy as np
+
+    return np.concatenate([lk.stiffness for lk in low_model.linkages])
