@@ -347,6 +347,10 @@ class Model:
         )
         return replace(self, linkages=links, variant=name)
 
+    def without_umbilicals(self) -> Model:
+        """A copy with no umbilicals (the reference's models have none)."""
+        return replace(self, umbilicals=())
+
     def reduced_mass(self) -> Model:
         """A copy with the arm and pushrod masses and inertias set to zero (reference §8)."""
         zero = RigidBodyData(0.0, _frozen(np.zeros((3, 3))))

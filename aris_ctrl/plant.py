@@ -34,6 +34,10 @@ Points: O_i (lower stinger, fixed in S), A2 = O + P·upper_stinger (upper stinge
 Po = O + P·pushrod_com, F1 = A2 + A·cross_flexure (cross flexure),
 Ao = A2 + A·arm_com, A3 = A2 + A·coil_point (Lorentz coil), Fo = F1 + F_i·flotor_com.
 
+Umbilicals (reference Part Three): each is a parallel spring and damper acting on its flotor
+attachment point, ``−K δ − C δ̇`` with δ the point's displacement from its home position
+(isotropic, no preload).
+
 Loads: torsional springs and dampers at every joint as generalized forces −k q − c q̇
 (an exact potential ½ k q², so energy is conserved; the reference's TORQUE form, eq. 56–60,
 is the same at home where the gimbal axes are orthogonal); the coil force (input, lbf)
@@ -338,6 +342,12 @@ def build_plant(model: Model) -> ArisPlant:
     ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
     _flotor_loads(ks, F, Fo, R_H, f_d, t_d, r_d, d_frame)
     ks.generalized_force(-kq * q - cq * ks.qdot)
+    V_umb = ca.SX(0)
+    for umb in model.umbilicals:  # parallel spring-damper at the flotor attachment point
+        Pu = ks.point_fixed_in(F, Fo, umb.flotor_point, umb.name)
+        delta = Pu.pos - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
+        ks.force(Pu, -umb.stiffness * delta - umb.damping * Pu.vel)
+        V_umb += 0.5 * umb.stiffness * ca.dot(delta, delta)
 
     eq = ks.equations()
     params = [w_in, kq, cq, r_d, d_frame]
@@ -371,7 +381,7 @@ def build_plant(model: Model) -> ArisPlant:
     kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
     kinetic_fun = ca.Function("T", [q, u_s], [kinetic])
     T_x = kinetic_fun(q_x, x[6:12])
-    V_x = 0.5 * ca.dot(kq * q_x, q_x)
+    V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
     outputs = ca.Function(
         "aris_outputs", [x] + params,
         [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,

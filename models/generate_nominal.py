@@ -204,6 +204,18 @@ def write(path, n_actuators, cond, Gs):
                       ("head3", [0.0, -1.2, 1.0])):
         lines += ["[[accelerometer]]", f'name = "{name}"', f"position = {vec(pos)}",
                   "noise = 3.2e-5", ""]
+    lines += [
+        "# Umbilicals (reference Part Three): parallel spring-dampers between a stator point",
+        "# (S, ft) and a flotor point (F, relative to the mass centre, ft). Assumed defaults:",
+        "# three umbilicals (power, data, coolant) on the rack's back face, each 0.5 lbf/ft",
+        "# and 0.01 lbf s/ft. The reference's figures are all without umbilicals.",
+    ]
+    R_F0 = nearest_rotation(SA_S).T @ nearest_rotation(F_FA).T
+    for name, r in (("power", [2.0, 0.8, -1.5]), ("data", [2.0, -0.8, -1.5]),
+                    ("coolant", [-1.0, 0.0, -1.5])):
+        stator = R_F0 @ (np.asarray(r) + [0.0, 0.0, -0.5])
+        lines += ["[[umbilical]]", f'name = "{name}"', f"stator_point = {vec(stator)}",
+                  f"flotor_point = {vec(r)}", "stiffness = 0.5", "damping = 0.01", ""]
     path.write_text("\n".join(lines))
 
 

@@ -95,7 +95,9 @@ def test_info_json_round_trips(capsys):
     assert d["flotor"]["mass"] == 38.7
     assert np.array(d["flotor"]["inertia"])[2, 2] == 171.5
     assert [h["name"] for h in d["accelerometers"]] == ["head1", "head2", "head3"]
-    assert d["umbilicals"] == [] and d["variants"] == {"low": 0.001, "moderate": 1.0}
+    assert [u["name"] for u in d["umbilicals"]] == ["power", "data", "coolant"]
+    assert all(u["stiffness"] == 0.5 and len(u["flotor_point"]) == 3 for u in d["umbilicals"])
+    assert d["variants"] == {"low": 0.001, "moderate": 1.0}
     assert d["sha256"] and d["file"] == str(nominal_model_path())
     assert json.loads(json.dumps(d)) == d
 

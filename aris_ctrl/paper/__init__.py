@@ -112,12 +112,13 @@ class PaperContext:
         self.runs: dict = {}  # free-form cache of simulation results shared between figures
 
     def model(self, variant: str = "low", reduced_mass: bool = False) -> Model:
+        """The model file at a stiffness variant, without umbilicals (as the reference)."""
         key = (variant, reduced_mass)
         if key not in self._models:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # DCM repairs are reported by `info`
-                self._models[key] = load_model(self.model_path, variant=variant,
-                                               reduced_mass=reduced_mass)
+                m = load_model(self.model_path, variant=variant, reduced_mass=reduced_mass)
+            self._models[key] = m.without_umbilicals()  # the reference's models have none
         return self._models[key]
 
     def plant(self, variant: str = "low", reduced_mass: bool = False) -> ArisPlant:
