@@ -219,6 +219,8 @@ class ArisPlant:
         ``(q[6n], u_s[6], w, k, c, r_d, d_frame) → (M[6×6], f[6])``: Kane's reduced equations.
     constraint_matrix : casadi.Function
         ``q → A_rs`` ((6n−6) × 6).
+    joint_rates : casadi.Function
+        ``(q, u_s) → q̇`` (6n): every linkage's joint rates from the flotor twist.
     kane : kane.KaneEquations
         The symbolic equations (for inspection).
     """
@@ -230,6 +232,7 @@ class ArisPlant:
     outputs: ca.Function
     dynamics: ca.Function
     constraint_matrix: ca.Function
+    joint_rates: ca.Function
     kane: kane.KaneEquations
     home_position: np.ndarray
     R_S_H: np.ndarray
@@ -354,6 +357,7 @@ def build_plant(model: Model) -> ArisPlant:
     dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
                            ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
     A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
+    rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
     # simulation state → angles (closed-form inverse kinematics) → dynamics
     x = ca.SX.sym("x", 12)
@@ -390,7 +394,7 @@ def build_plant(model: Model) -> ArisPlant:
         ["q", "reach", "transmission", "length", "closure", "energy", "kinetic",
          "position_S", "udot", "accel", "gap"])
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
-                     dynamics=dynamics, constraint_matrix=A_fun, kane=eq,
+                     dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates, kane=eq,
                      home_position=p0, R_S_H=R_H,
                      info={"n_bodies": len(ks.bodies), "n_q": 6 * n_act, "n_u": 6 * n_act,
                            "n_constraints": 6 * (n_act - 1)})

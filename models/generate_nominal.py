@@ -91,7 +91,7 @@ def choose_layout():
 
 
 def fmt(x):
-    return f"{x:.12g}" if abs(x) > 1e-15 else "0.0"
+    return repr(float(x)) if abs(x) > 1e-15 else "0.0"
 
 
 def vec(v):
@@ -204,6 +204,9 @@ def write(path, n_actuators, cond, Gs):
                       ("head3", [0.0, -1.2, 1.0])):
         lines += ["[[accelerometer]]", f'name = "{name}"', f"position = {vec(pos)}",
                   "noise = 3.2e-5", ""]
+    if n_actuators < 8:  # the single-linkage file is a bare chain, for checks
+        path.write_text("\n".join(lines))
+        return
     lines += [
         "# Umbilicals (reference Part Three): parallel spring-dampers between a stator point",
         "# (S, ft) and a flotor point (F, relative to the mass centre, ft). Assumed defaults:",

@@ -53,9 +53,9 @@ def load_quietly(path, **kw) -> Model:
 
 ACT1 = 'name = "1"'
 ACT3 = 'name = "3"'
-S_DCM_1 = "stator_dcm = [[0.0, -0.7071, 0.7071], [0.0, 0.7071, 0.7071], [-1, 0.0, 0.0]]"
-F_DCM_1 = "flotor_dcm = [[0.0, 0.0, 1], [0.86603, -0.5, 0.0], [0.5, 0.8663, 0.0]]"
-LOWER_1 = "lower_stinger = [-1.494, -0.764382430463, -3.41179021923]"
+S_DCM_1 = "stator_dcm = [[0.0, -0.7071, 0.7071], [0.0, 0.7071, 0.7071], [-1.0, 0.0, 0.0]]"
+F_DCM_1 = "flotor_dcm = [[0.0, 0.0, 1.0], [0.86603, -0.5, 0.0], [0.5, 0.8663, 0.0]]"
+LOWER_1 = "lower_stinger = [-1.4940000000000004, -0.7643824304626581, -3.4117902192250904]"
 FLOTOR_INERTIA = "inertia = [66.8, 166.8, 171.5, -0.03, 0.02, 1.17]"
 
 # (id, (old, new, after) edit or a callable text → text, load kwargs, table, key, expected)
@@ -70,7 +70,7 @@ FAULTS = [
      "linkage", "pushrod_mass", "a number, got string"),
     ("boolean-for-number", ("mass = 38.7", "mass = true", "[flotor]"), {},
      "flotor", "mass", "a number, got boolean"),
-    ("boolean-in-array", ("coil_direction = [-1, 0.0, 0.0]", "coil_direction = [true, 0, 0]",
+    ("boolean-in-array", ("coil_direction = [-1.0, 0.0, 0.0]", "coil_direction = [true, 0, 0]",
                           ACT1), {}, "actuator.1", "coil_direction", "boolean"),
     ("string-in-array", ("upper_stinger = [0.0, 1.375, 0.0]",
                          'upper_stinger = [0.0, "1.375", 0.0]', None), {},
@@ -103,9 +103,9 @@ FAULTS = [
     ("dcm-far-from-rotation", (S_DCM_1, S_DCM_1.replace("[0.0, 0.7071, 0.7071]",
                                                         "[0.0, 0.75, 0.7071]"), None), {},
      "actuator.1", "stator_dcm", "orthonormal"),
-    ("dcm-improper", (S_DCM_1, S_DCM_1.replace("[-1, 0.0, 0.0]", "[1, 0.0, 0.0]"), None), {},
+    ("dcm-improper", (S_DCM_1, S_DCM_1.replace("[-1.0, 0.0, 0.0]", "[1.0, 0.0, 0.0]"), None), {},
      "actuator.1", "stator_dcm", "det +1"),
-    ("coil-direction-not-unit", ("coil_direction = [-1, 0.0, 0.0]",
+    ("coil-direction-not-unit", ("coil_direction = [-1.0, 0.0, 0.0]",
                                  "coil_direction = [-1.01, 0.0, 0.0]", ACT1), {},
      "actuator.1", "coil_direction", "unit vector"),
     ("upper-stinger-off-axis", ("upper_stinger = [0.0, 1.375, 0.0]",
@@ -113,7 +113,7 @@ FAULTS = [
      "linkage", "upper_stinger", "P_i2 axis"),
     ("upper-stinger-negative", (LOWER_1, LOWER_1 + "\nupper_stinger = [0, -1.375, 0]", None), {},
      "actuator.1", "upper_stinger", "L > 0"),
-    ("chain-not-closed", ("lower_stinger = [0.144943356884", "lower_stinger = [0.154943356884",
+    ("chain-not-closed", ("lower_stinger = [0.1449433568837835", "lower_stinger = [0.154943356884",
                           ACT3), {}, "actuator.3", "lower_stinger", "closes at home"),
     ("unknown-variant", None, {"variant": "stiff"}, "variants", "stiff", "a defined variant"),
     ("negative-variant", ("stiffness = 0.001", "stiffness = -0.001", "[variants.low]"), {},
