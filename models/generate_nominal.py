@@ -6,8 +6,11 @@ frame F_k = G_k F_1 for a proper rotation G_k of the rack's principal axes (one 
 rotations of a cube), and its stator side follows from the requirement that all 48 angles
 zero give one and the same flotor home pose.  Of the C(23, 7) choices of seven further
 rotations, the script keeps the one whose 6×8 map from coil forces to the rack's force and
-torque (torque scaled by 1/3 ft, the rack's half-height) has the smallest condition number;
-ties go to the first found.  Run ``python models/generate_nominal.py`` to regenerate.
+torque (torque scaled by 1/3 ft, the rack's half-height) has the smallest condition number.
+32 layouts tie; among them the script takes the one that best reproduces the reference's
+figure 2 kinematically: along the truth model's trajectory under the figure-2 force, its
+first linkage to reach a singular pose does so fully *extended* (not folded) and nearest
+4.4 s.  Run ``python models/generate_nominal.py`` to regenerate.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ FLOTOR_MASS = 38.7       # slug, from figure 2: 1 lbf moves the CoM 0.25 ft in 4
 PUSHROD_MASS = 0.0673    # slug, assumed: link masses in the ratio of eq. (62):(63) inertias,
 ARM_MASS = 0.00673       # slug   1:10, and 8 × (0.0673 + 0.00673) = 1.51 % of the total
 TORQUE_SCALE = 3.0       # ft: torque / this length makes forces and torques comparable
+FIG2_TIME = 4.4          # s: the reference's full-extension time in figure 2
 
 
 def nearest_rotation(M):
@@ -77,17 +81,64 @@ def wrench_column(F_Fa):
 
 
 def choose_layout():
+    """Best-conditioned layouts first; among the ties, the one that reproduces figure 2."""
     Gs = cube_rotations()
     cols = [wrench_column(G @ nearest_rotation(F_FA)) for G in Gs]
-    best = None
+    scored = []
     for rest in itertools.combinations(range(1, len(Gs)), 7):
         idx = (0, *rest)
         B = np.array([cols[k] for k in idx]).T
         B[3:] /= TORQUE_SCALE
-        c = np.linalg.cond(B)
-        if best is None or c < best[0] - 1e-9:
-            best = (c, idx)
-    return best[0], [Gs[k] for k in best[1]]
+        scored.append((np.linalg.cond(B), idx))
+    best = min(c for c, _ in scored)
+    ties = [idx for c, idx in scored if c < best + 1e-9]
+    t_sing, extended = fig2_singular_times(Gs)
+
+    def miss(idx):  # first singular linkage of the layout along the figure-2 path
+        k = min(idx, key=lambda j: t_sing[j])
+        return (not extended[k], abs(t_sing[k] - FIG2_TIME), idx)
+
+    chosen = min(ties, key=miss)
+    k = min(chosen, key=lambda j: t_sing[j])
+    print(f"{len(ties)} layouts share the best condition number {best:.4f}; chosen: linkage "
+          f"{chosen.index(k) + 1} {'extends' if extended[k] else 'folds'} first, at "
+          f"{t_sing[k]:.3f} s along the truth model's figure-2 path")
+    return best, [Gs[k] for k in chosen]
+
+
+def fig2_singular_times(Gs):
+    """For each of the 24 candidate linkages: when it first reaches its singular pose
+    (transmission 0.05) along the *truth model's* figure-2 trajectory, and whether there it
+    is fully extended (else folded).  Kinematics only: no linkage dynamics involved."""
+    import tempfile
+    import warnings
+
+    import casadi as ca
+
+    from aris_ctrl.params import load_model
+    from aris_ctrl.plant import _home_branch, _pose_kinematics, build_truth, chain_inverse
+    from aris_ctrl.simulate import Signal, simulate_truth
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "candidates.toml"
+        write(path, len(Gs), float("nan"), Gs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = load_model(path)
+    t = np.linspace(0.0, 10.0, 4001)
+    res = simulate_truth(build_truth(model), t, {"fd_x": Signal.constant(1.0)})
+    p0, R_H = model.home_pose()
+    x = ca.SX.sym("x", 12)
+    p, R, _ = _pose_kinematics(x, R_H, p0)
+    times, extended = [], []
+    for lk in model.linkages:
+        _, _, tau, span = chain_inverse(lk, p, R, _home_branch(lk, p0, R_H))
+        tau, span = (np.array(v).ravel()
+                     for v in ca.Function("f", [x], [tau, span]).map(len(t))(res.x.T))
+        hit = np.flatnonzero(np.abs(tau) < 0.05)
+        times.append(t[hit[0]] if len(hit) else np.inf)
+        extended.append(bool(len(hit)) and span[hit[0]] > lk.pushrod_length)
+    return times, extended
 
 
 def fmt(x):
@@ -128,9 +179,11 @@ HEADER = '''# ARIS model file: the Active Rack Isolation System, {what}.
 #   * the Lorentz coil acts at A3 = 0.475 A1 + 0.15834 A2 from the upper stinger (the arm's
 #     far end, twice its mass-centre offset), along the stator-fixed S_i3 axis (the cross
 #     flexure's axis at home, so a coil force passes to the rack without loading the pushrod);
-#   * actuators 2-8: rotated copies of actuator 1 about the rack's mass centre (see the
-#     generator's docstring); the 6x8 force/torque map has condition number {cond:.3f}
-#     (torque scaled by 1/3 ft).
+#   * actuators 2-8: rotated copies of actuator 1 about the rack's mass centre, the
+#     best-conditioned of the 24-rotation choices (the 6x8 force/torque map has condition
+#     number {cond:.3f}, torque scaled by 1/3 ft) and, among the 32 that tie, the one whose
+#     first linkage to reach full extension under figure 2's force does so nearest 4.4 s
+#     (see the generator's docstring).
 '''
 
 

@@ -53,6 +53,15 @@ def load_quietly(path, **kw) -> Model:
 
 ACT1 = 'name = "1"'
 ACT3 = 'name = "3"'
+
+
+def _act3_lower_stinger(shift: float = 0.0) -> str:
+    """Actuator 3's lower_stinger line of the nominal file, its x shifted by ``shift`` ft."""
+    block = NOMINAL[NOMINAL.index(ACT3):]
+    line = next(ln for ln in block.splitlines() if ln.startswith("lower_stinger = ["))
+    xyz = [float(v) for v in line.split("[", 1)[1].rstrip("]").split(",")]
+    xyz[0] += shift
+    return line if shift == 0 else f"lower_stinger = [{xyz[0]!r}, {xyz[1]!r}, {xyz[2]!r}]"
 S_DCM_1 = "stator_dcm = [[0.0, -0.7071, 0.7071], [0.0, 0.7071, 0.7071], [-1.0, 0.0, 0.0]]"
 F_DCM_1 = "flotor_dcm = [[0.0, 0.0, 1.0], [0.86603, -0.5, 0.0], [0.5, 0.8663, 0.0]]"
 LOWER_1 = "lower_stinger = [-1.4940000000000004, -0.7643824304626581, -3.4117902192250904]"
@@ -113,8 +122,7 @@ FAULTS = [
      "linkage", "upper_stinger", "P_i2 axis"),
     ("upper-stinger-negative", (LOWER_1, LOWER_1 + "\nupper_stinger = [0, -1.375, 0]", None), {},
      "actuator.1", "upper_stinger", "L > 0"),
-    ("chain-not-closed", ("lower_stinger = [0.1449433568837835", "lower_stinger = [0.154943356884",
-                          ACT3), {}, "actuator.3", "lower_stinger", "closes at home"),
+    ("chain-not-closed", (_act3_lower_stinger(), _act3_lower_stinger(0.01), ACT3), {}, "actuator.3", "lower_stinger", "closes at home"),
     ("unknown-variant", None, {"variant": "stiff"}, "variants", "stiff", "a defined variant"),
     ("negative-variant", ("stiffness = 0.001", "stiffness = -0.001", "[variants.low]"), {},
      "variants.low", "stiffness", "non-negative"),

@@ -136,11 +136,12 @@ def test_reduced_mass_without_springs_equals_truth(nominal_model, truth):
     """With the link masses, springs and umbilicals gone, the 48-coordinate model is the
     free rack."""
     reduced_plant = build_plant(nominal_model.without_umbilicals().reduced_mass())
-    t = np.linspace(0, 4.0, 201)
+    t = np.linspace(0, 3.0, 151)
     inputs = {"fd_x": Signal.constant(1.0), "fd_y": Signal.sine(0.5, 0.7),
               "td_z": Signal.constant(0.3)}
     res = simulate(reduced_plant, t, inputs, stiffness=0.0)
     ref = simulate_truth(truth, t, inputs)
+    assert res.event is None
     assert np.abs(res.x - ref.x).max() <= 1e-8 * np.abs(ref.x).max()
 
 
