@@ -221,6 +221,9 @@ class ArisPlant:
         ``q → A_rs`` ((6n−6) × 6).
     joint_rates : casadi.Function
         ``(q, u_s) → q̇`` (6n): every linkage's joint rates from the flotor twist.
+    kinetic_energy : casadi.Function
+        ``(q, u_s) → T``, summed body by body (½ m v² + ½ ω·Iω); the ``outputs`` use the
+        equal and cheaper ½ u_sᵀ M u_s.
     kane : kane.KaneEquations
         The symbolic equations (for inspection).
     """
@@ -233,6 +236,7 @@ class ArisPlant:
     dynamics: ca.Function
     constraint_matrix: ca.Function
     joint_rates: ca.Function
+    kinetic_energy: ca.Function
     kane: kane.KaneEquations
     home_position: np.ndarray
     R_S_H: np.ndarray
@@ -383,8 +387,8 @@ def build_plant(model: Model) -> ArisPlant:
                                ca.norm_inf(ci[3:12] - ca.vec(R_x))))
     accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
     kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
-    kinetic_fun = ca.Function("T", [q, u_s], [kinetic])
-    T_x = kinetic_fun(q_x, x[6:12])
+    kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
+    T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
     V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
     outputs = ca.Function(
         "aris_outputs", [x] + params,
@@ -394,7 +398,8 @@ def build_plant(model: Model) -> ArisPlant:
         ["q", "reach", "transmission", "length", "closure", "energy", "kinetic",
          "position_S", "udot", "accel", "gap"])
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
-                     dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates, kane=eq,
+                     dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates,
+                     kinetic_energy=kinetic_fun, kane=eq,
                      home_position=p0, R_S_H=R_H,
                      info={"n_bodies": len(ks.bodies), "n_q": 6 * n_act, "n_u": 6 * n_act,
                            "n_constraints": 6 * (n_act - 1)})

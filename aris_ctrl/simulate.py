@@ -125,9 +125,14 @@ class FullExtensionEvent:
     transmission: float
     length: float
     displacement: float  # |r|, ft
+    extended: bool = True  # False: folded (arm doubled back along the pushrod)
+
+    @property
+    def kind(self) -> str:
+        return "full extension" if self.extended else "its folded limit"
 
     def __str__(self):
-        return (f"actuator {self.actuator} reached full extension at t = {self.time:.4f} s "
+        return (f"actuator {self.actuator} reached {self.kind} at t = {self.time:.4f} s "
                 f"(transmission {self.transmission:.3g}, span {self.length:.5f} ft, flotor "
                 f"mass centre {self.displacement:.4f} ft from home)")
 
@@ -252,7 +257,7 @@ def _plant_params(plant: ArisPlant, stiffness, damping, dist_point, dist_frame):
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
              transmission_limit: float = 0.05, on_full_extension: str = "stop",
-             chunk: int = 50, integrator_options: dict | None = None) -> SimulationResult:
+             chunk: int = 2000, integrator_options: dict | None = None) -> SimulationResult:
     """Simulate the nonlinear ARIS model.
 
     Parameters
@@ -360,7 +365,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
             chunk = max(1, n // 2)
             continue
         # the event (or an integrator failure) lies in (t_grid[i], t_grid[i+1]]
-        event = _locate_event(plant, advance, tau_of, xs[-1], t_grid[i], t_grid[i + 1],
+        event = _locate_event(plant, integ, p_num, xs[-1], t_grid[i], t_grid[i + 1],
                               transmission_limit)
         if event is None:  # the single step succeeds with margin: carry on
             xs.append(advance(xs[-1], t_grid[i], t_grid[i + 1]))
@@ -377,28 +382,50 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     return res
 
 
-def _locate_event(plant, advance, tau_of, xa, ta, tb, limit) -> FullExtensionEvent | None:
+def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
+                  n_sub: int = 32) -> FullExtensionEvent | None:
     """First time in (ta, tb] where min |τ| reaches ``limit`` or the integrator fails;
-    None when neither happens on the interval."""
+    None when neither happens on the interval.  A dense sub-grid brackets the crossing in
+    one integrator call; Brent's method then refines it on one sub-interval."""
 
-    def g(t):
-        try:
-            x = advance(xa, ta, t)
-        except RuntimeError:
-            return -1.0
+    def advance(x, t0, t1):
+        return np.array(integ(1)(x0=x, p=np.r_[t0, t1 - t0, p_num])["xf"]).ravel()
+
+    def margin(x):
         if not np.all(np.isfinite(x)):
             return -1.0
-        return float(np.min(np.abs(tau_of(x))) - limit)
+        return float(np.min(np.abs(np.array(plant.inverse(x)[2]))) - limit)
 
-    if g(tb) > 0:
+    ts = np.linspace(ta, tb, n_sub + 1)
+    try:
+        X = np.array(integ(n_sub)(x0=xa, p=np.r_[ta, tb - ta, p_num])["xf"]).T
+        margins = [margin(xk) for xk in X]
+    except RuntimeError:
+        margins = [-1.0] * n_sub
+    bad = [k for k, m in enumerate(margins) if m <= 0]
+    if not bad:
         return None
-    te = brentq(g, ta, tb, xtol=1e-10 * max(1.0, abs(tb)), rtol=1e-12)
-    xe = advance(xa, ta, te) if g(te) > -1.0 else np.asarray(xa)
+    k = bad[0]
+    x_lo = xa if k == 0 else X[k - 1]
+    t_lo, t_hi = ts[k], ts[k + 1]
+
+    def g(t):
+        if t <= t_lo:
+            return margin(x_lo)
+        try:
+            return margin(advance(x_lo, t_lo, t))
+        except RuntimeError:
+            return -1.0
+
+    te = brentq(g, t_lo, t_hi, xtol=1e-10 * max(1.0, abs(t_hi)), rtol=1e-12)
+    xe = advance(x_lo, t_lo, te) if te > t_lo else np.asarray(x_lo)
     _, _, tau, length = (np.array(v).ravel() for v in plant.inverse(xe))
     k = int(np.argmin(np.abs(tau)))
+    lk = plant.model.linkages[k]
     return FullExtensionEvent(actuator=k + 1, time=float(te), state=xe,
                               transmission=float(tau[k]), length=float(length[k]),
-                              displacement=float(np.linalg.norm(xe[0:3])))
+                              displacement=float(np.linalg.norm(xe[0:3])),
+                              extended=bool(length[k] > lk.pushrod_length))
 
 
 def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
@@ -408,7 +435,7 @@ def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
     w_expr, _ = _inputs_expr(names, inputs, tsym)
     W = np.array(ca.Function("w", [tsym], [w_expr]).map(n)(t.reshape(1, -1))).T
     P = np.tile(p_num.reshape(-1, 1), (1, n))
-    o = plant.outputs.map(n)(X.T, W.T, P[:6 * n_act], P[6 * n_act:12 * n_act],
+    o = plant.outputs.map(n, "thread", 2)(X.T, W.T, P[:6 * n_act], P[6 * n_act:12 * n_act],
                              P[12 * n_act:12 * n_act + 3], P[12 * n_act + 3:])
     q, _reach, tau, length, closure, energy, kinetic, pos, _ud, _acc, _gap = (
         np.array(v) for v in o)

@@ -120,6 +120,10 @@ def test_energy_conserved_over_20_s(nominal_model):
     E = res.energy
     assert E[0] > 1e-3 and np.abs(res.kinetic).max() > 0.5 * E[0] * 0.1
     assert np.abs(E - E[0]).max() <= 1e-9 * E[0]
+    # the kinetic energy ½ uᵀ M u equals the body-by-body sum ½ m v² + ½ ω·Iω
+    for k in range(0, len(res.t), 50):
+        T = float(plant.kinetic_energy(res.q[k], res.x[k, 6:12]))
+        assert T == pytest.approx(res.kinetic[k], rel=1e-12)
 
 
 def test_closure_held_over_100_s(nominal_plant):

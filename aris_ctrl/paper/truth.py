@@ -47,6 +47,7 @@ def _compare(ctx: PaperContext, kind: str, name: str, title: str, out_dir: Path,
             "full_extension_actuator": ev.actuator,
             "full_extension_displacement_ft": ev.displacement,
             "full_extension_span_ft": ev.length,
+            "full_extension_kind": "extended" if ev.extended else "folded",
         })
     fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for j, lab in enumerate("xyz"):
@@ -60,7 +61,7 @@ def _compare(ctx: PaperContext, kind: str, name: str, title: str, out_dir: Path,
     if nl.event is not None:
         for ax in axes:
             ax.axvline(nl.event.time, color="k", ls=":", lw=1)
-        axes[0].annotate(f"actuator {nl.event.actuator} fully extended\n"
+        axes[0].annotate(f"actuator {nl.event.actuator}: {nl.event.kind}\n"
                          f"t = {nl.event.time:.2f} s, |r| = {nl.event.displacement:.3f} ft",
                          (nl.event.time, nl.r[-1, 0]), xytext=(-150, -40),
                          textcoords="offset points", arrowprops={"arrowstyle": "->"})
@@ -70,7 +71,9 @@ def _compare(ctx: PaperContext, kind: str, name: str, title: str, out_dir: Path,
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(ncol=3, fontsize=7)
+        ax.legend(ncol=3, fontsize=7, loc="upper left")
+        if nl.event is not None:  # the truth model runs on; show the comparison window
+            ax.set_xlim(0, min(tr.t[-1], 1.25 * nl.event.time))
     png = out_dir / f"{name}.png"
     fig.tight_layout()
     fig.savefig(png, dpi=110)
