@@ -237,7 +237,7 @@ class ArisPlant:
     constraint_matrix: ca.Function
     joint_rates: ca.Function
     kinetic_energy: ca.Function
-    kane: kane.KaneEquations
+    kane: kane.KaneEquations | None
     home_position: np.ndarray
     R_S_H: np.ndarray
     info: dict = field(default_factory=dict)

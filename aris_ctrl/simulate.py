@@ -61,7 +61,8 @@ class Signal:
 
     @staticmethod
     def table(times, values) -> Signal:
-        """Piecewise-linear through (times, values), held constant outside."""
+        """Piecewise-linear through (times, values), held constant outside (each table
+        point adds a term to the right-hand side: keep tables to a few hundred points)."""
         t = np.asarray(times, float)
         v = np.asarray(values, float)
         if t.ndim != 1 or t.shape != v.shape or len(t) < 2 or np.any(np.diff(t) <= 0):
@@ -82,10 +83,13 @@ class Signal:
                 out += term[1] * ca.sin(term[2] * t + term[3])
             elif kind == "step":
                 out += ca.if_else(t >= term[1], term[3], term[2])
-            elif kind == "table":
-                tt, vv = term[1], term[2]
+            elif kind == "table":  # v0 + Σ slope changes × ramps, clamped at the ends
+                tt, vv = np.asarray(term[1]), np.asarray(term[2])
                 tc = ca.fmin(ca.fmax(t, tt[0]), tt[-1])
-                out += ca.pw_lin(tc, ca.DM(tt), ca.DM(vv))
+                slope = np.diff(vv) / np.diff(tt)
+                out += vv[0] + slope[0] * (tc - tt[0])
+                for k in range(1, len(slope)):
+                    out += (slope[k] - slope[k - 1]) * ca.fmax(0.0, tc - tt[k])
         return out
 
     def __call__(self, t):
