@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 #: Modules of ``aris_ctrl.cli`` that provide a subcommand, in the order ``--help`` lists them.
-SUBCOMMANDS = ["info", "paper", "pose", "rattle_space"]
+SUBCOMMANDS = ["info", "paper", "pose", "rattle_space", "linearize", "modes"]
 
 EXIT_OK = 0
 EXIT_FAILED = 1
