@@ -64,13 +64,15 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import SingularConfigurationError
+from .errors import ArisError, SingularConfigurationError
 from .params import JOINT_NAMES, Model
 from .plant import _home_branch, _pose_kinematics, chain_inverse, chain_kinematics
 
 __all__ = [
     "AXIS_NAMES",
+    "CONVERGED",
     "DEFAULT_TRANSMISSION_LIMIT",
+    "HOME_STEP",
     "AxisLimit",
     "Kinematics",
     "Margin",
@@ -84,6 +86,12 @@ __all__ = [
 
 #: The simulator's default full-extension threshold on the transmission (aris_ctrl.simulate).
 DEFAULT_TRANSMISSION_LIMIT = 0.05
+
+#: Largest closure residual (ft, DCM elements) accepted as a solution.
+CONVERGED = 1e-9
+
+#: Continuation steps (ft, rad) of Newton's method started at home.
+HOME_STEP = (0.02, 0.01)
 
 #: Names of the six pose components (H axes), with their units.
 AXIS_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -476,7 +484,9 @@ class Kinematics:
             Or ``pose``, the 6-vector (or a 12-state).
         start : {"analytic", "home"}
             Newton's start: the closed-form solution (:func:`~aris_ctrl.plant.chain_inverse`,
-            normally exact to round-off, so Newton only verifies it) or all angles zero.
+            normally exact to round-off, so Newton only verifies it), or all angles zero,
+            continued along the straight path from home in steps of at most
+            :data:`HOME_STEP` (independent of the closed form; ~2 ms a pose).
         tol : float
             Closure residual (ft, DCM elements) at which Newton stops.
 
@@ -485,6 +495,8 @@ class Kinematics:
         UnreachablePoseError
             If some linkage cannot reach the pose; names the linkages and how far (ft)
             their spans lie beyond their extremes.
+        ArisError
+            If Newton leaves a closure residual above :data:`CONVERGED` (names the linkages).
         """
         pose = self._pose(translate, rotate, pose)
         if start not in ("analytic", "home"):
@@ -493,12 +505,29 @@ class Kinematics:
         m = Margin(pose, tau, reach, span, s_ext, s_fold, marg)
         if not m.reachable:
             raise self._unreachable(m)
+        it = 0
         if start == "analytic":
             q, res = q0, res0
         else:
+            # continuation from home along s·pose, s: 0 → 1, so that Newton follows the
+            # branch continuous from home (started far away it can converge to a linkage's
+            # other assembly, the arm swung to the far side of the pushrod)
+            n_sub = int(np.ceil(max(np.abs(pose[:3]).max() / HOME_STEP[0],
+                                    np.abs(pose[3:]).max() / HOME_STEP[1], 1.0)))
             q = np.zeros(6 * self.n_act)
+            for s in np.linspace(0.0, 1.0, n_sub + 1)[1:-1]:
+                ps = s * pose
+                q, _, k = self._newton(ps, q, np.array(self._residual(ps, q)).ravel(),
+                                       1e-10, max_iter)
+                it += k
             res = np.array(self._residual(pose, q)).ravel()
-        q, res, it = self._newton(pose, q, res, tol, max_iter)
+        q, res, k = self._newton(pose, q, res, tol, max_iter)
+        it += k
+        if not np.max(res) < CONVERGED:
+            bad = [f"actuator {i + 1} ({r:.2g})" for i, r in enumerate(res)
+                   if not r < CONVERGED]
+            raise ArisError(f"inverse kinematics of {_fmt_pose(pose)} did not converge "
+                            f"(start {start!r}): closure residual of " + ", ".join(bad))
         return PoseSolution(pose=pose, q=q, residual=res, iterations=it, margin=m)
 
     def _newton(self, pose, q, res, tol, max_iter):

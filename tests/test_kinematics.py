@@ -163,6 +163,19 @@ def test_round_trip_actuator_angles(kin, p):
     assert np.abs(sol.q - q_ref).max() < ANGLE_TOL
 
 
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(p=POSE)
+def test_newton_from_home_follows_the_home_branch(kin, p):
+    """Newton on the closure, continued from home, finds the closed form's branch (a far
+    start alone may land on a linkage's other assembly)."""
+    pose = np.array(p)
+    m = kin.margin(pose=pose)
+    assume(m.reachable and m.min_transmission > 0.05)
+    sol = kin.inverse(pose=pose, start="home")
+    assert np.abs(sol.q - kin.inverse(pose=pose).q).max() < ANGLE_TOL
+    assert sol.residual.max() < CLOSURE_TOL
+
+
 # --------------------------------------------------------------------------- limits
 def test_unreachable_pose_names_linkages(kin):
     with pytest.raises(UnreachablePoseError) as info:

@@ -89,9 +89,9 @@ def test_plot_times_and_event(kin, figure2_run, tmp_path):
 def test_animation_gif(kin, figure2_run, tmp_path):
     from PIL import Image
 
-    out = view.animate(kin, figure2_run, tmp_path / "run.gif", max_frames=3, dpi=40)
+    out = view.animate(kin, figure2_run, tmp_path / "run.gif", max_frames=2, dpi=40)
     with Image.open(out) as im:
-        assert im.format == "GIF" and im.n_frames == 4  # 3 frames + the event
+        assert im.format == "GIF" and im.n_frames == 3  # 2 frames + the event
 
 
 def test_animation_mp4_needs_ffmpeg(kin, figure2_run, tmp_path):
@@ -103,12 +103,6 @@ def test_animation_mp4_needs_ffmpeg(kin, figure2_run, tmp_path):
             view.animate(kin, figure2_run, tmp_path / "run.mp4", max_frames=2)
     with pytest.raises(ArisError, match="gif or .mp4"):
         view.animate(kin, figure2_run, tmp_path / "run.avi")
-
-
-def test_rattle_space_plot(kin, tmp_path):
-    out = tmp_path / "rattle.png"
-    view.plot_rattle_space(kin.axis_limits(), kin.workspace_boundary(5, 8), out)
-    assert _is_png(out)
 
 
 def test_paper_fig3(paper_ctx, figure2_run, tmp_path):
@@ -140,7 +134,7 @@ def test_cli_view_and_plot(tmp_path, capsys):
                  "--degrees", "--view", str(png)]) == 0
     assert _is_png(png)
     assert main(["pose", "--view", str(png)]) == 2  # exists: not overwritten silently
-    plot = tmp_path / "rs.png"
+    plot = tmp_path / "rs.png"  # per-axis limits and the workspace boundary (plot_rattle_space)
     assert main(["rattle-space", "--plot", str(plot), "--rays", "5", "8"]) == 0
     out, err = capsys.readouterr()
     assert _is_png(plot) and "translational workspace" in out and "exists" in err
