@@ -151,7 +151,8 @@ def chain_inverse(lk, p_Fo: ca.SX, R_F: ca.SX, branch: float):
     transmission : SX scalar
         ``P2 · A2 = cos Q2 cos Q3``, the cosine of the angle between the pushrod and the
         direction in which the arm swings about the cross flexure: 1 at home, 0 where the
-        chain Jacobian is singular (arm and pushrod collinear: fully extended or folded).
+        chain Jacobian is singular (the pushrod in the plane of the arm and the flexure axis,
+        collinear with the arm when Q2 = 0: fully extended, reach → +1, or folded, −1).
     length : SX scalar
         |O F1|, the linkage's stator-to-flotor span, ft.
     """

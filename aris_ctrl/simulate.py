@@ -8,9 +8,11 @@
   reported closure error is the forward-kinematics residual of every chain at every output
   time — what remains is round-off.
 * **Full extension**: each linkage's transmission ``τ_i = cos Q2 cos Q3`` (1 at home, 0
-  where arm and pushrod are collinear and the chain Jacobian is singular) is monitored at
+  where the chain Jacobian is singular: the pushrod in the plane of the arm and the cross
+  flexure's axis — collinear with the arm when Q2 = 0 — fully extended or folded) is
+  monitored at
   every output time; when one falls below ``transmission_limit`` (default 0.05, i.e. within
-  about 3° of collinear, a span within ~3e-4 ft of its limit) the crossing is located by
+  about 3° of that plane, a span within ~3e-4 ft of its limit) the crossing is located by
   root finding on a single-interval integrator and the run stops with a
   :class:`FullExtensionEvent` naming the actuator, the time and the state.  An integrator
   failure near a singular configuration is located the same way; a run never returns NaN.
@@ -423,13 +425,12 @@ def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
 
     te = brentq(g, t_lo, t_hi, xtol=1e-10 * max(1.0, abs(t_hi)), rtol=1e-12)
     xe = advance(x_lo, t_lo, te) if te > t_lo else np.asarray(x_lo)
-    _, _, tau, length = (np.array(v).ravel() for v in plant.inverse(xe))
+    _, reach, tau, length = (np.array(v).ravel() for v in plant.inverse(xe))
     k = int(np.argmin(np.abs(tau)))
-    lk = plant.model.linkages[k]
     return FullExtensionEvent(actuator=k + 1, time=float(te), state=xe,
                               transmission=float(tau[k]), length=float(length[k]),
                               displacement=float(np.linalg.norm(xe[0:3])),
-                              extended=bool(length[k] > lk.pushrod_length))
+                              extended=bool(reach[k] > 0))  # reach → +1 extended, −1 folded
 
 
 def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
