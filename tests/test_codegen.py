@@ -1,0 +1,254 @@
+"""Compiled C code: the plant's right-hand side and linearization compiled with CasADi's code
+generator equal the interpreted functions to 1e-12; the exported controller, compiled with a
+tiny main, reproduces numpy's x[k+1] = A x + B y, u = C x + D y over 100 steps to 1e-12."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import warnings
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from aris_ctrl import codegen
+
+pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+
+RNG = np.random.default_rng(8)
+
+
+@pytest.fixture(scope="session")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("codegen_cache")
+
+
+def _random_states(n, scale=0.02):
+    """Small poses and twists, well inside the linkages' workspace."""
+    return np.vstack([RNG.uniform(-scale, scale, (6, n)),
+                      RNG.uniform(-5 * scale, 5 * scale, (6, n))])
+
+
+def _params(plant):
+    k, c, rd, df = plant.default_parameters()
+    return np.concatenate([RNG.uniform(0.5, 2.0, k.shape), RNG.uniform(0.0, 0.1, c.shape),
+                           rd, [df]])
+
+
+@pytest.fixture(scope="session")
+def sim_rhs(single_plant, cache_dir):
+    """The one-linkage guarded right-hand side, interpreted and compiled."""
+    f = codegen.guarded_rhs(single_plant, cache_dir, compile=False)
+    fc = codegen.guarded_rhs(single_plant, cache_dir)
+    return f, fc
+
+
+def test_compiled_rhs_equals_interpreted(single_plant, sim_rhs):
+    f, fc = sim_rhs
+    assert fc.class_name() == "External" and f.class_name() == "SXFunction"
+    n = 50
+    X = _random_states(n)
+    W = RNG.normal(size=(single_plant.n_act + 12, n))
+    P = np.tile(_params(single_plant)[:, None], (1, n))
+    a = np.array(f.map(n)(X, W, P, 0.025))
+    b = np.array(fc.map(n)(X, W, P, 0.025))
+    assert np.abs(a).max() > 1e-3  # a real test: the dynamics are not trivially zero
+    assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max())
+    # and it is the plant's own rhs, with the guard open
+    k, c, rd, df = single_plant.default_parameters()
+    ref = np.array(single_plant.rhs(X[:, 0], W[:, 0], *np.split(P[:, 0], [6, 12, 15])))
+    assert np.abs(ref.ravel() - b[:, 0]).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+
+
+def test_guard_freezes_at_the_floor(single_plant, sim_rhs):
+    """ẋ = 0 once the transmission is at or below tau_floor (here: every state)."""
+    _, fc = sim_rhs
+    x = _random_states(1).ravel()
+    out = np.array(fc(x, np.ones(single_plant.n_act + 12), _params(single_plant), 2.0))
+    assert np.all(out == 0)
+
+
+def test_compiled_rhs_in_cvodes(single_plant, sim_rhs):
+    """Inside a CVODES integrator (as the simulator uses it, Adams + functional iteration,
+    finite differences only satisfying the set-up's Jacobian request): same trajectory."""
+    opts = {"abstol": 1e-12, "reltol": 1e-10, "linear_multistep_method": "adams",
+            "nonlinear_solver_iteration": "functional"}
+    p = _params(single_plant)
+    w = np.r_[0.0, 1.0, np.zeros(11)]
+    x0 = np.r_[0.01, -0.01, 0.0, 0.0, 0.01, 0.0, np.zeros(6)]
+    out = []
+    for fun in sim_rhs:
+        x = ca.MX.sym("x", 12)
+        F = ca.integrator("I", "cvodes", {"x": x, "ode": fun(x, w, p, 0.025)}, 0.0,
+                          [0.5, 1.0], opts)
+        out.append(np.array(F(x0=x0)["xf"]))
+    assert np.abs(out[0] - x0[:, None]).max() > 1e-3
+    assert np.abs(out[0] - out[1]).max() <= 1e-12
+
+
+def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
+    """The drop-in copy with compiled ``rhs`` and ``inverse`` gives the simulator the same
+    trajectory as the interpreted plant."""
+    from aris_ctrl.simulate import Signal, simulate
+
+    cp = codegen.compiled_plant(single_plant, cache_dir)
+    assert cp is not single_plant and cp.rhs.class_name() == "External"
+    grid = np.linspace(0.0, 1.0, 21)
+    inputs = {"fd_x": Signal.constant(1.0), "f_act1": Signal.sine(0.5, 3.0)}
+    a = simulate(single_plant, grid, inputs)
+    b = simulate(cp, grid, inputs)
+    assert len(a.t) == len(b.t) == len(grid) and np.abs(a.x).max() > 1e-4
+    assert np.abs(a.x - b.x).max() <= 1e-12
+    assert np.abs(a.q - b.q).max() <= 1e-12
+
+
+def test_cache_reuses_the_library(single_plant, cache_dir):
+    f = codegen.guarded_rhs(single_plant, compile=False)
+    lib = codegen.library_path(f, cache_dir, jacobian=False)
+    assert lib.exists()  # built by the fixture
+    info = codegen.build_info(f, cache_dir, jacobian=False)
+    assert info["instructions"] == f.n_instructions() and info["compile_s"] > 0
+    mtime = lib.stat().st_mtime_ns
+    fc = codegen.compile_function(f, cache_dir, jacobian=False)
+    assert lib.stat().st_mtime_ns == mtime and fc.class_name() == "External"
+    # a different function gets a different library
+    x = ca.SX.sym("x", 2)
+    g = ca.Function("aris_sim_rhs_1", [x], [ca.sin(x)])
+    assert codegen.library_path(g, cache_dir, jacobian=False) != lib
+
+
+def test_exact_jacobian_in_the_same_library(cache_dir):
+    x = ca.SX.sym("x", 3)
+    p = ca.SX.sym("p")
+    f = ca.Function("small", [x, p], [ca.vertcat(ca.sin(x[0]) * x[1], x[2] ** 3 * p,
+                                                 ca.exp(x[0] * x[2]))], ["x", "p"], ["y"])
+    fc = codegen.compile_function(f, cache_dir, jacobian=True)
+    assert fc.class_name() == "External"
+    xv, pv = np.array([0.3, -1.2, 0.7]), 2.5
+    assert np.abs(np.array(fc(xv, pv)) - np.array(f(xv, pv))).max() <= 1e-15
+    xs = ca.MX.sym("x", 3)
+    Jc = ca.Function("Jc", [xs], [ca.jacobian(fc(xs, pv), xs)])
+    J = ca.Function("J", [xs], [ca.jacobian(f(xs, pv), xs)])
+    assert np.abs(np.array(Jc(xv)) - np.array(J(xv))).max() <= 1e-14  # exact, not FD
+
+
+@pytest.mark.skipif(os.environ.get("ARIS_CTRL_SLOW_TESTS") != "1",
+                    reason="the linearization's C (~0.24 M instructions for one linkage) takes "
+                           "~30 s to compile even at -O0; set ARIS_CTRL_SLOW_TESTS=1")
+def test_compiled_linearization(single_plant, cache_dir):
+    from aris_ctrl.linearize import _jacobian_function
+
+    F = _jacobian_function(single_plant, False)
+    Fc = codegen.compiled_linearization(single_plant, cache_dir=cache_dir,
+                                        flags=("-O0", "-fPIC", "-shared"))
+    assert Fc.class_name() == "External"
+    x = _random_states(1).ravel()
+    w = RNG.normal(size=single_plant.n_act + 12)
+    p = _params(single_plant)
+    for a, b in zip(F(x, w, p), Fc(x, w, p), strict=True):
+        a, b = np.array(a), np.array(b)
+        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max())
+
+
+def test_fallback_without_compiler(monkeypatch, cache_dir):
+    monkeypatch.setenv("ARIS_CTRL_COMPILE", "0")
+    x = ca.SX.sym("x")
+    f = ca.Function("fallback_probe", [x], [2 * x])
+    with pytest.warns(codegen.CompileWarning, match="interpreted"):
+        g = codegen.compile_function(f, cache_dir)
+    assert g is f
+
+
+def test_build_failure_falls_back(monkeypatch, cache_dir, tmp_path):
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\necho 'no such compiler' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    x = ca.SX.sym("x")
+    f = ca.Function("broken_probe", [x], [3 * x])
+    with pytest.warns(codegen.CompileWarning, match="failed"):
+        g = codegen.compile_function(f, cache_dir)
+    assert g is f
+
+
+# --------------------------------------------------------------------------- controller
+MAIN = r"""
+#include <stdio.h>
+#include "{name}.h"
+int main(void)
+{{
+    double y[{ny}], u[{nu}];
+    int k, j;
+    for (k = 0; k < {steps}; ++k) {{
+        for (j = 0; j < {ny}; ++j)
+            if (scanf("%lf", &y[j]) != 1) return 2;
+        {name}_step(y, u);
+        for (j = 0; j < {nu}; ++j) printf("%.17g ", u[j]);
+        printf("\n");
+    }}
+    return 0;
+}}
+"""
+
+
+def _run_controller(tmp_path, Ad, Bd, Cd, Dd, Y, name):
+    src = codegen.export_controller_c(Ad, Bd, Cd, Dd, tmp_path / f"{name}.c", name, dt=1e-3)
+    nu, ny = np.atleast_2d(Dd).shape
+    main = tmp_path / "main.c"
+    main.write_text(MAIN.format(name=name, ny=ny, nu=nu, steps=len(Y)))
+    exe = tmp_path / "ctrl"
+    cc = codegen.compiler()
+    subprocess.run([cc, "-std=c89", "-pedantic", "-Wall", "-Werror", "-O2", str(main),
+                    str(src), "-o", str(exe)], check=True, cwd=tmp_path)
+    stdin = "\n".join(" ".join(repr(float(v)) for v in y) for y in Y)
+    out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True)
+    return np.array([[float(v) for v in line.split()] for line in out.stdout.splitlines()])
+
+
+def test_exported_controller_matches_numpy(tmp_path):
+    nx, ny, nu = 7, 5, 8
+    A = RNG.normal(size=(nx, nx))
+    A *= 0.95 / max(abs(np.linalg.eigvals(A)))  # stable, so 100 steps stay O(1)
+    B, C, D = RNG.normal(size=(nx, ny)), RNG.normal(size=(nu, nx)), RNG.normal(size=(nu, ny))
+    Y = RNG.normal(size=(100, ny))
+    U_c = _run_controller(tmp_path, A, B, C, D, Y, "hil_ctrl")
+    x = np.zeros(nx)
+    U = []
+    for y in Y:
+        U.append(C @ x + D @ y)
+        x = A @ x + B @ y
+    U = np.array(U)
+    assert U_c.shape == U.shape
+    assert np.abs(U_c - U).max() <= 1e-12 * max(1.0, np.abs(U).max())
+
+
+def test_exported_static_gain(tmp_path):
+    D = RNG.normal(size=(3, 2))
+    Y = RNG.normal(size=(10, 2))
+    U_c = _run_controller(tmp_path, np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0)), D,
+                          Y, "gain")
+    assert np.abs(U_c - Y @ D.T).max() <= 1e-14
+
+
+def test_export_rejects_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="identifier"):
+        codegen.export_controller_c(np.eye(1), [[1.0]], [[1.0]], [[0.0]], tmp_path / "a.c",
+                                    "2bad")
+    with pytest.raises(ValueError, match="non-finite"):
+        codegen.export_controller_c(np.eye(1) * np.nan, [[1.0]], [[1.0]], [[0.0]],
+                                    tmp_path / "a.c", "ok")
+    with pytest.raises(ValueError):
+        codegen.export_controller_c(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), [[0.0]],
+                                    tmp_path / "a.c", "ok")
+    assert not (tmp_path / "a.c").exists()
+
+
+def test_no_warning_when_compiled(single_plant, cache_dir):
+    """With a compiler the compiled path is silent (a cached library, no CompileWarning)."""
+    assert shutil.which(codegen.compiler())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", codegen.CompileWarning)
+        codegen.compile_function(codegen.guarded_rhs(single_plant, compile=False), cache_dir,
+                                 jacobian=False)
