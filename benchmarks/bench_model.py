@@ -51,8 +51,8 @@ def measure(repeat: int = 5) -> dict:
     k_mod = np.ones_like(k)  # moderate stiffness: no full extension, the whole 10 s
     simulate(plant, grid, inputs, stiffness=k_mod)
     sim_mod = _median(lambda: simulate(plant, grid, inputs, stiffness=k_mod), repeat)
-    return {"fig2_moderate_wall_s": sim_mod,"build_s": build, "rhs_eval_s": batch, "rhs_call_s": single,
-            "fig2_wall_s": sim, "fig2_simulated_s": float(res.t[-1]),
+    return {"fig2_moderate_wall_s": sim_mod, "build_s": build, "rhs_eval_s": batch,
+            "rhs_call_s": single, "fig2_wall_s": sim, "fig2_simulated_s": float(res.t[-1]),
             "rhs_instructions": plant.rhs.n_instructions()}
 
 
