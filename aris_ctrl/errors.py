@@ -31,5 +31,28 @@ class SingularConfigurationError(ArisError):
     """A configuration at which a linkage Jacobian is singular was requested."""
 
 
+class DesignFileError(ArisError, ValueError):
+    """A design file is malformed: names the file, the table, the key and what was expected."""
+
+    def __init__(self, path, table, key, expected):
+        self.path, self.table, self.key, self.expected = str(path), table, key, expected
+        where = f"[{table}]" if table else "top level"
+        super().__init__(f"{self.path}: {where} key '{key}': {expected}")
+
+
 class SynthesisError(ArisError):
-    """A controller synthesis failed; carries the best gamma found and the solver status."""
+    """A controller synthesis failed; carries the best gamma found and the solver status.
+
+    Attributes
+    ----------
+    gamma : float or None
+        The best (smallest) gamma found before the failure, if any.
+    status : str or None
+        The solver's status (e.g. Clarabel's ``"infeasible"``, slycot's info code).
+    method : str or None
+        The synthesis method that failed.
+    """
+
+    def __init__(self, message, *, gamma=None, status=None, method=None):
+        self.gamma, self.status, self.method = gamma, status, method
+        super().__init__(message)

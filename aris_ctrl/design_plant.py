@@ -1,0 +1,557 @@
+"""The design plant: the linear ARIS model with sensors, actuators, disturbances and weights.
+
+What it holds
+-------------
+* **Plant** — :func:`aris_ctrl.linearize.linearize` of the nonlinear model at home (the
+  umbilicals are in it), with the direct disturbance applied at the flotor's mass centre, and
+  six more outputs: the flotor's absolute mass-centre acceleration ``acc_x, acc_y, acc_z``
+  (ft/s², H axes: v̇ + a_stator) and angular acceleration ``alpha_x, alpha_y, alpha_z``
+  (rad/s², F axes: ẇ + α_stator; the station's angular velocity is neglected as in the plant).
+* **Actuators** — each Lorentz coil is a first-order lag from its current command
+  ``i_cmd<k>`` (A) to its force ``f_act<k>`` (lbf): ``f = k_F / (1 + s/ω_c) · i``, with the
+  force per ampere ``k_F``, the bandwidth ``ω_c`` and the force limit as data
+  (:class:`ActuatorData`).
+* **Sensors** — the accelerometer heads of the model file (absolute acceleration, F axes,
+  ft/s²) and the eight coil-gap sensors (ft), each with additive white noise of a given
+  density (:class:`SensorData`).
+* **Disturbances** — the stator's acceleration (6 components, H axes) and direct forces and
+  torques on the rack (F axes), each normalised by a design level (:class:`DisturbanceData`).
+
+The generalized plant ``P`` (:func:`build_design_plant`)
+--------------------------------------------------------
+Built with :func:`control.interconnect` from named blocks, so every signal keeps its name::
+
+    w = [w_as_x … w_als_z,  w_fd_x … w_td_z,  n_<head>_a<c> …,  n_gap1 … n_gapn]
+    u = [u1 … un]                                          (normalised current commands)
+    z = [z_acc_x … z_alpha_z,  z_rat_x … z_rat_yaw,  z_u1 … z_un]
+    y = [y_<head>_a<c> …,  y_gap1 … y_gapn]                (normalised measurements)
+
+All signals of ``P`` are normalised so that the synthesis sees numbers of order one:
+
+* ``w_as = a_stator / a_ref`` (``a_ref``: the design stator-acceleration level),
+  ``w_als = α_stator / α_ref``, ``w_fd = f_d / f_ref``, ``w_td = t_d / t_ref``;
+* ``n`` — unit-density sensor noise; ``y = (measurement + noise) / noise density``;
+* ``u = i_cmd / i_max`` with ``i_max = force_limit / k_F``;
+* ``z_acc = W_p(s) · a_flotor / a_ref`` and ``z_alpha = W_p(s) · α_flotor / α_ref`` — so that
+  the path ``w_as → z_acc`` *is* ``W_p · T`` with ``T`` the transmissibility (stator →
+  flotor acceleration);
+* ``z_rat = ω_r² · pose / a_ref`` (rotations: ``/ α_ref``): bounds the relative motion
+  ``(T − 1)/s²``, which forces the quasi-static pass-through below the corner ``ω_r``;
+* ``z_u = ρ · u`` — the effort weight.
+
+``W_p(s) = H · ((s + ω_z)/(s + ω_p))^m · (ω_r/(s + ω_r))^r`` with ``(ω_z/ω_p)^m = L/H``
+(:class:`Weights`): the DC gain ``L`` (< 1, so that ``T(0) = 1`` costs less than γ = 1), the
+high-frequency plateau ``H`` (``|T| ≤ γ/H`` there), the zero ``ω_z`` where the isolation
+demand starts, and an ``r``-th order roll-off above ``ω_r`` (the loop cannot isolate beyond its
+bandwidth).  With γ ≤ 1 the closed loop meets every bound.
+
+The controller found for ``P`` maps normalised measurements to normalised commands;
+:meth:`DesignPlant.to_physical` turns it into the physical controller ``(heads in ft/s²,
+gaps in ft) → i_cmd (A)`` that the gain files and the nonlinear validation use.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from .errors import ArisError
+
+__all__ = [
+    "ActuatorData",
+    "SensorData",
+    "DisturbanceData",
+    "Weights",
+    "DesignPlant",
+    "build_design_plant",
+    "acceleration_weight",
+    "load_design_plant",
+    "AXES",
+    "ACC_NAMES",
+    "MICRO_G",
+]
+
+#: One micro-g in ft/s² (standard gravity 32.174 ft/s²).
+MICRO_G = 32.174e-6
+
+#: The six rigid-body axes, in the order of the pose and of every per-axis table.
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+#: Names of the flotor's absolute acceleration outputs (linear ft/s², H; angular rad/s², F).
+ACC_NAMES = ("acc_x", "acc_y", "acc_z", "alpha_x", "alpha_y", "alpha_z")
+_STATOR = ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
+_DIRECT = ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z")
+
+
+@dataclass(frozen=True)
+class ActuatorData:
+    """The Lorentz coils (the same for every actuator).
+
+    Attributes
+    ----------
+    force_per_ampere : float
+        Coil force constant k_F, lbf/A.
+    bandwidth_hz : float
+        Coil (current-loop) bandwidth, Hz: a first-order lag from command to force.
+    force_limit : float
+        Largest coil force, lbf.
+    """
+
+    force_per_ampere: float = 0.5
+    bandwidth_hz: float = 300.0
+    force_limit: float = 2.0
+
+    @property
+    def current_limit(self) -> float:
+        """A: the current that gives the force limit."""
+        return self.force_limit / self.force_per_ampere
+
+    @property
+    def omega(self) -> float:
+        """Coil bandwidth, rad/s."""
+        return 2.0 * math.pi * self.bandwidth_hz
+
+
+@dataclass(frozen=True)
+class SensorData:
+    """Sensor noise densities (white, one-sided).
+
+    Attributes
+    ----------
+    accelerometer_noise : tuple of float, or float
+        Per accelerometer head, (ft/s²)/√Hz (3.2e-5 ≈ 1 µg/√Hz), the same on its three axes;
+        one number for every head; empty: the model file's.
+    gap_noise : float
+        Gap-sensor noise, ft/√Hz.
+    """
+
+    accelerometer_noise: tuple = ()
+    gap_noise: float = 1e-5
+
+
+@dataclass(frozen=True)
+class DisturbanceData:
+    """Design levels that normalise the exogenous inputs (densities, per √Hz).
+
+    Attributes
+    ----------
+    stator_acceleration : float
+        ft/s² per √Hz (the level at which the stator's acceleration enters the design).
+    stator_angular_acceleration : float
+        rad/s² per √Hz.
+    direct_force : float
+        lbf per √Hz, on the rack at its mass centre.
+    direct_torque : float
+        lbf·ft per √Hz.
+    """
+
+    stator_acceleration: float = 1000.0 * MICRO_G
+    stator_angular_acceleration: float = 1000.0 * MICRO_G
+    direct_force: float = 1e-3
+    direct_torque: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Performance, rattle-space and effort weights (see the module docstring).
+
+    Attributes
+    ----------
+    accel_dc_gain : float
+        L, |W_p(0)| (< 1).
+    accel_hf_gain : float
+        H, the plateau of |W_p| (T ≤ γ/H there: 1000 asks for −60 dB).
+    accel_zero_hz : float
+        Where W_p starts to rise, Hz.
+    accel_order : int
+        m, the slope of W_p's rise (20·m dB/decade).
+    accel_rolloff_hz : float
+        Above this W_p falls (``inf``: no roll-off).
+    accel_rolloff_order : int
+        r.
+    rattle_corner_hz : float
+        ω_r/2π: the relative-motion weight is ω_r² (pass-through below about this).
+    effort : float
+        ρ, the weight on the normalised current command.
+    """
+
+    accel_dc_gain: float = 0.5
+    accel_hf_gain: float = 1000.0
+    accel_zero_hz: float = 0.005
+    accel_order: int = 1
+    accel_rolloff_hz: float = 30.0
+    accel_rolloff_order: int = 1
+    rattle_corner_hz: float = 0.02
+    effort: float = 0.1
+
+
+def acceleration_weight(w: Weights) -> ct.TransferFunction:
+    """W_p(s) (SISO) from :class:`Weights` (``accel_order = 0``: the constant ``hf_gain``)."""
+    m = int(w.accel_order)
+    if m == 0:
+        return ct.tf([w.accel_hf_gain], [1.0])
+    if not 0 < w.accel_dc_gain < w.accel_hf_gain:
+        raise ArisError("acceleration weight: need 0 < dc_gain < hf_gain")
+    wz = 2 * math.pi * w.accel_zero_hz
+    wp = wz * (w.accel_hf_gain / w.accel_dc_gain) ** (1.0 / m)
+    s = ct.tf("s")
+    W = w.accel_hf_gain * ((s + wz) / (s + wp)) ** m
+    if math.isfinite(w.accel_rolloff_hz) and w.accel_rolloff_order > 0:
+        wr = 2 * math.pi * w.accel_rolloff_hz
+        W = W * (wr / (s + wr)) ** int(w.accel_rolloff_order)
+    return ct.tf(W)
+
+
+def _static(D, inputs, outputs, name):
+    D = np.atleast_2d(np.asarray(D, float))
+    return ct.ss(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D,
+                 inputs=list(inputs), outputs=list(outputs), name=name, dt=0)
+
+
+def _with_acceleration_outputs(G: ct.StateSpace) -> ct.StateSpace:
+    """Append the flotor's absolute acceleration (6) to a linear ARIS model's outputs."""
+    names = list(G.input_labels)
+    if list(G.state_labels[6:12]) != ["vx", "vy", "vz", "wx", "wy", "wz"]:
+        raise ArisError("the design plant needs the pose-coordinate linear model")
+    Ca = G.A[6:12, :]
+    Da = G.B[6:12, :].copy()
+    for i, n in enumerate(_STATOR):
+        Da[i, names.index(n)] += 1.0  # absolute = relative + stator
+    return ct.ss(G.A, G.B, np.vstack([G.C, Ca]), np.vstack([G.D, Da]),
+                 states=list(G.state_labels), inputs=names,
+                 outputs=list(G.output_labels) + list(ACC_NAMES), name="aris")
+
+
+@dataclass
+class DesignPlant:
+    """The generalized plant and everything needed to go back to physical units.
+
+    Attributes
+    ----------
+    P : control.StateSpace
+        Normalised generalized plant, inputs ``w + u``, outputs ``z + y`` (module docstring).
+    nmeas, ncon : int
+        Number of measurements (last outputs) and controls (last inputs).
+    w_names, u_names, z_names, y_names : tuple of str
+    linear : control.StateSpace
+        The linear ARIS model (physical units) with the acceleration outputs.
+    measurement_names : tuple of str
+        Physical measurements, in the order of ``y``: the heads' axes then the gaps.
+    command_names : tuple of str
+        ``i_cmd1 … i_cmdn`` (A).
+    S_y : ndarray (nmeas, n_physical_measurements)
+        ``y = S_y · measurements`` (fusion and whitening; noise-free part).
+    S_u : ndarray (n_coils, ncon)
+        ``i_cmd = S_u · u`` (allocation), A per unit.
+    actuators, sensors, disturbance, weights :
+        The data it was built from.
+    info : dict
+        Provenance (model name and hash, stiffness, umbilicals).
+    """
+
+    P: ct.StateSpace
+    nmeas: int
+    ncon: int
+    w_names: tuple
+    u_names: tuple
+    z_names: tuple
+    y_names: tuple
+    linear: ct.StateSpace
+    measurement_names: tuple
+    command_names: tuple
+    S_y: np.ndarray
+    S_u: np.ndarray
+    actuators: ActuatorData
+    sensors: SensorData
+    disturbance: DisturbanceData
+    weights: Weights
+    info: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ blocks
+    @property
+    def n_act(self) -> int:
+        return len(self.command_names)
+
+    def blocks(self) -> dict:
+        """The matrices A, B1, B2, C1, C2, D11, D12, D21, D22 of ``P``."""
+        P, nu, ny = self.P, self.ncon, self.nmeas
+        nw, nz = P.ninputs - nu, P.noutputs - ny
+        return {"A": P.A, "B1": P.B[:, :nw], "B2": P.B[:, nw:], "C1": P.C[:nz],
+                "C2": P.C[nz:], "D11": P.D[:nz, :nw], "D12": P.D[:nz, nw:],
+                "D21": P.D[nz:, :nw], "D22": P.D[nz:, nw:]}
+
+    def performance_slices(self) -> dict:
+        """Index ranges of the w and z groups, by name."""
+        return {"w_stator": slice(0, 6), "w_direct": slice(6, 12), "w_noise": slice(12, 24),
+                "z_acc": slice(0, 6), "z_rattle": slice(6, 12), "z_effort": slice(12, 18)}
+
+    # ------------------------------------------------------------------ units
+    def to_physical(self, K: ct.StateSpace, name: str = "controller") -> ct.StateSpace:
+        """The controller in physical units: measurements (ft/s², ft) → commands (A)."""
+        Dy, Du = self.S_y, self.S_u
+        return ct.ss(K.A, K.B @ Dy, Du @ K.C, Du @ K.D @ Dy,
+                     inputs=list(self.measurement_names), outputs=list(self.command_names),
+                     name=name, dt=K.dt)
+
+    def analysis_plant(self) -> ct.StateSpace:
+        """Physical open loop for analysis: inputs ``as_x … als_z, fd_x … td_z,
+        i_cmd1 …``, outputs ``acc_x … alpha_z, x … yaw, f_act1 …`` and the measurements
+        (noise-free), with the coil lags."""
+        n = self.n_act
+        coil = _coil_block(self.actuators, n)
+        G = self.linear
+        outs = (list(ACC_NAMES) + list(AXES) + [f"f_act{k + 1}" for k in range(n)]
+                + list(self.measurement_names))
+        ins = list(_STATOR) + list(_DIRECT) + list(self.command_names)
+        return ct.interconnect([G, coil], inplist=ins, outlist=outs, inputs=ins,
+                               outputs=outs, name="aris_open_loop")
+
+    def closed_loop(self, K_phys: ct.StateSpace) -> ct.StateSpace:
+        """Physical closed loop (continuous or discrete controller): inputs ``as_x … td_z``,
+        outputs ``acc_x … alpha_z, x … yaw, f_act1 … f_actn, i_cmd1 … i_cmdn``.
+
+        A discrete controller is closed around the plant discretised with a zero-order hold
+        at the controller's sample time (the linear prediction of the sampled loop)."""
+        G = self.analysis_plant()
+        if K_phys.dt not in (0, None):
+            G = ct.sample_system(G, K_phys.dt, method="zoh")
+            G = ct.ss(G.A, G.B, G.C, G.D, inputs=list(G.input_labels),
+                      outputs=list(G.output_labels), dt=K_phys.dt, name="aris_open_loop_d")
+        n = self.n_act
+        ins = list(_STATOR) + list(_DIRECT)
+        outs = (list(ACC_NAMES) + list(AXES) + [f"f_act{k + 1}" for k in range(n)]
+                + list(self.command_names))
+        K = ct.ss(K_phys.A, K_phys.B, K_phys.C, K_phys.D, inputs=list(self.measurement_names),
+                  outputs=list(self.command_names), name="controller", dt=K_phys.dt)
+        return ct.interconnect([G, K], inplist=ins, outlist=outs, inputs=ins, outputs=outs,
+                               name="aris_closed_loop")
+
+    def transmissibility(self, K_phys: ct.StateSpace, freqs_hz) -> np.ndarray:
+        """Per-axis transmissibility |T_ii(f)| (stator → flotor acceleration), shape
+        (len(freqs), 6), linear prediction."""
+        CL = self.closed_loop(K_phys)
+        f = np.atleast_1d(np.asarray(freqs_hz, float))
+        H = CL.frequency_response(2 * np.pi * f).fresp  # (outputs, inputs, nf)
+        return np.abs(np.stack([H[i, i, :] for i in range(6)], axis=1))
+
+    # ------------------------------------------------------------------ export
+    def export(self, path) -> list[Path]:
+        """Write ``P`` to ``path`` (.npz or .mat) with nmeas, ncon and every signal name.
+
+        In MATLAB: ``load(file); P = ss(A, B, C, D); [K, CL, g] = hinfsyn(P, nmeas, ncon)``.
+        Written whole (temporary file, then rename); both formats when the suffix is omitted.
+        """
+        path = Path(path)
+        data = {"A": self.P.A, "B": self.P.B, "C": self.P.C, "D": self.P.D,
+                "nmeas": self.nmeas, "ncon": self.ncon,
+                "state_names": np.array(self.P.state_labels, dtype=object),
+                "input_names": np.array(self.P.input_labels, dtype=object),
+                "output_names": np.array(self.P.output_labels, dtype=object),
+                "S_y": self.S_y, "S_u": self.S_u,
+                "measurement_names": np.array(self.measurement_names, dtype=object),
+                "command_names": np.array(self.command_names, dtype=object),
+                "info": json.dumps(self.describe())}
+        suffixes = [path.suffix] if path.suffix in (".npz", ".mat") else [".npz", ".mat"]
+        out = []
+        for suf in suffixes:
+            target = path.with_suffix(suf)
+            out.append(_write_matrices(target, data))
+        return out
+
+    def describe(self) -> dict:
+        """JSON-able summary: sizes, data and provenance."""
+        return {"n_states": self.P.nstates, "nmeas": self.nmeas, "ncon": self.ncon,
+                "n_w": self.P.ninputs - self.ncon, "n_z": self.P.noutputs - self.nmeas,
+                "actuators": asdict(self.actuators), "sensors": asdict(self.sensors),
+                "disturbance": asdict(self.disturbance), "weights": asdict(self.weights),
+                **self.info}
+
+
+def _write_matrices(target: Path, data: dict) -> Path:
+    import scipy.io
+
+    tmp = target.with_name(target.name + ".tmp")
+    if target.suffix == ".npz":
+        with tmp.open("wb") as fh:
+            np.savez(fh, **{k: (np.array(v, dtype=str) if isinstance(v, np.ndarray)
+                                and v.dtype == object else v) for k, v in data.items()})
+    else:
+        with tmp.open("wb") as fh:
+            scipy.io.savemat(fh, {k: (list(v) if isinstance(v, np.ndarray) and v.dtype == object
+                                      else v) for k, v in data.items()}, oned_as="column")
+    tmp.replace(target)
+    return target
+
+
+def load_design_plant(path) -> dict:
+    """Read an exported design plant back: ``{"P": StateSpace, "nmeas", "ncon", ...}``."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as d:
+            raw = {k: d[k] for k in d.files}
+        names = {k: [str(s) for s in raw[k]] for k in ("state_names", "input_names",
+                                                       "output_names")}
+        nmeas, ncon = int(raw["nmeas"]), int(raw["ncon"])
+    else:
+        import scipy.io
+
+        raw = scipy.io.loadmat(path)
+        names = {k: [str(np.ravel(s)[0]).strip() for s in np.ravel(raw[k])]
+                 for k in ("state_names", "input_names", "output_names")}
+        nmeas, ncon = int(np.ravel(raw["nmeas"])[0]), int(np.ravel(raw["ncon"])[0])
+    P = ct.ss(raw["A"], raw["B"], raw["C"], raw["D"], states=names["state_names"],
+              inputs=names["input_names"], outputs=names["output_names"])
+    return {"P": P, "nmeas": nmeas, "ncon": ncon}
+
+
+def _coil_block(act: ActuatorData, n: int) -> ct.StateSpace:
+    wc = act.omega
+    if not math.isfinite(wc):
+        return _static(act.force_per_ampere * np.eye(n), [f"i_cmd{k + 1}" for k in range(n)],
+                       [f"f_act{k + 1}" for k in range(n)], "coil")
+    I = np.eye(n)
+    return ct.ss(-wc * I, wc * I, act.force_per_ampere * I, np.zeros((n, n)),
+                 inputs=[f"i_cmd{k + 1}" for k in range(n)],
+                 outputs=[f"f_act{k + 1}" for k in range(n)],
+                 states=[f"coil{k + 1}" for k in range(n)], name="coil")
+
+
+def _skew(r):
+    return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+
+
+def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | None = None,
+                       sensors: SensorData | None = None,
+                       disturbance: DisturbanceData | None = None,
+                       weights: Weights | None = None, info: dict | None = None) -> DesignPlant:
+    """Assemble the normalised generalized plant for synthesis.
+
+    Sensor fusion and force allocation are part of the design plant (static, exact maps):
+
+    * the heads' 3k readings become the rigid-body acceleration by least squares
+      (``F_a = pinv(C_h)``, ``C_h`` the heads' kinematics ``a + α × r``), the n gaps become the
+      pose (``F_g = pinv(C_g)``); each fused group is whitened (``L⁻¹ F`` with ``L Lᵀ`` the
+      fused noise covariance), so ``y`` has unit-density noise and ``D21`` is ``[0 I]``;
+    * the 6 controls are commanded flotor accelerations ``a_cmd = diag(a_u) u`` (the coils'
+      common lag acts on them), allocated to the n coils by the minimum-norm force
+      ``f = pinv(B_v) a_cmd`` (``B_v``: flotor acceleration per coil force); ``a_u`` is the
+      acceleration, per axis, at which the busiest coil reaches the force limit.
+
+    The redundant combinations (2 of the 8 coil forces only load the linkages; 3 of the 9
+    head axes and 2 of the 8 gaps only carry noise) are left out, which keeps the LMIs small.
+
+    Parameters
+    ----------
+    linear : control.StateSpace
+        :func:`aris_ctrl.linearize.linearize` of the plant (pose coordinates), preferably
+        with ``dist_point=(0, 0, 0)`` so that ``fd``/``td`` are a pure force and torque.
+    model : params.Model
+        For the accelerometer heads (names, positions, noise) and the number of actuators.
+    actuators, sensors, disturbance, weights :
+        Data; defaults as in the dataclasses (sensor noise from the model file).
+
+    Returns
+    -------
+    DesignPlant
+    """
+    actuators = actuators or ActuatorData()
+    weights = weights or Weights()
+    disturbance = disturbance or DisturbanceData()
+    n = model.n_actuators
+    heads = list(model.accelerometers)
+    if len(heads) < 2:
+        raise ArisError("the design plant needs at least two accelerometer heads (three "
+                        "non-collinear for all six axes) in the model file")
+    sensors = sensors or SensorData()
+    if isinstance(sensors.accelerometer_noise, int | float):  # one value for every head
+        sensors = SensorData(accelerometer_noise=(float(sensors.accelerometer_noise),)
+                             * len(heads), gap_noise=sensors.gap_noise)
+    elif not sensors.accelerometer_noise:  # the model file's
+        sensors = SensorData(accelerometer_noise=tuple(float(h.noise) for h in heads),
+                             gap_noise=sensors.gap_noise)
+    if len(sensors.accelerometer_noise) != len(heads):
+        raise ArisError(f"{len(sensors.accelerometer_noise)} accelerometer noise levels for "
+                        f"{len(heads)} heads")
+    if min(sensors.accelerometer_noise) <= 0 or sensors.gap_noise <= 0:
+        raise ArisError("sensor noise densities must be positive (the synthesis needs a "
+                        "full-rank measurement noise)")
+
+    G = _with_acceleration_outputs(linear)
+    inputs_G = list(G.input_labels)
+    f_cols = [inputs_G.index(f"f_act{k + 1}") for k in range(n)]
+    meas = [f"{h.name}_a{c}" for h in heads for c in "xyz"] + [f"gap{k + 1}" for k in range(n)]
+
+    # sensor fusion + whitening
+    C_h = np.vstack([np.hstack([np.eye(3), -_skew(h.position)]) for h in heads])
+    out_G = list(G.output_labels)
+    C_g = G.C[[out_G.index(f"gap{k + 1}") for k in range(n)], 0:6]
+    if np.linalg.matrix_rank(C_h) < 6 or np.linalg.matrix_rank(C_g) < 6:
+        raise ArisError("the accelerometer heads or gap sensors do not observe all six axes")
+    sig_h = np.repeat(np.asarray(sensors.accelerometer_noise, float), 3)
+    F_a, F_g = np.linalg.pinv(C_h), np.linalg.pinv(C_g)
+    L_a = np.linalg.cholesky(F_a @ np.diag(sig_h ** 2) @ F_a.T)
+    L_g = np.linalg.cholesky(sensors.gap_noise ** 2 * F_g @ F_g.T)
+    S_y = np.zeros((12, len(meas)))
+    S_y[:6, :3 * len(heads)] = np.linalg.solve(L_a, F_a)
+    S_y[6:, 3 * len(heads):] = np.linalg.solve(L_g, F_g)
+    y_names = [f"y_{a}" for a in ACC_NAMES] + [f"y_{a}" for a in AXES]
+    n_names = [f"n_{a}" for a in ACC_NAMES] + [f"n_{a}" for a in AXES]
+    sens = _static(np.hstack([S_y, np.eye(12)]), meas + n_names, y_names, "sensors")
+
+    # force allocation: commanded accelerations → coil forces → coil currents
+    B_v = G.B[6:12, f_cols]
+    alloc = np.linalg.pinv(B_v)  # (n, 6): minimum-norm forces for a unit acceleration
+    a_u = actuators.force_limit / np.abs(alloc).max(axis=0)
+    S_f = alloc @ np.diag(a_u)  # lbf per unit u
+    S_u = S_f / actuators.force_per_ampere  # A per unit u
+    u_names = [f"u_{a}" for a in AXES]
+    wc = actuators.omega
+    if math.isfinite(wc):
+        lag = ct.ss(-wc * np.eye(6), wc * np.eye(6), S_f, np.zeros((n, 6)), inputs=u_names,
+                    outputs=[f"f_act{k + 1}" for k in range(n)],
+                    states=[f"coil_{a}" for a in AXES], name="coils")
+    else:  # ideal coils (a model for quick studies; the validation keeps no lag either)
+        lag = _static(S_f, u_names, [f"f_act{k + 1}" for k in range(n)], "coils")
+
+    # exogenous inputs: normalised stator acceleration and direct load
+    lev = disturbance
+    d_scale = np.array([lev.stator_acceleration] * 3 + [lev.stator_angular_acceleration] * 3)
+    f_scale = np.array([lev.direct_force] * 3 + [lev.direct_torque] * 3)
+    w_st = [f"w_{s}" for s in _STATOR]
+    w_dir = [f"w_{s}" for s in _DIRECT]
+    dist = _static(np.diag(np.r_[d_scale, f_scale]), w_st + w_dir,
+                   list(_STATOR) + list(_DIRECT), "disturbance")
+
+    # weights
+    Wp = ct.ss(acceleration_weight(weights))
+    z_acc = [f"z_{a}" for a in ACC_NAMES]
+    blocks = []
+    for i, a in enumerate(ACC_NAMES):
+        sc = 1.0 / d_scale[i]
+        blocks.append(ct.ss(Wp.A, Wp.B * sc, Wp.C, Wp.D * sc, inputs=[a], outputs=[z_acc[i]],
+                            states=[f"wp_{a}_{j}" for j in range(Wp.nstates)],
+                            name=f"Wp_{a}"))
+    wr2 = (2 * math.pi * weights.rattle_corner_hz) ** 2
+    z_rat = [f"z_rat_{a}" for a in AXES]
+    rattle = _static(np.diag(wr2 / d_scale), list(AXES), z_rat, "W_rattle")
+    z_u = [f"z_{u}" for u in u_names]
+    effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
+
+    inputs = w_st + w_dir + n_names + u_names
+    outputs = z_acc + z_rat + z_u + y_names
+    P = ct.interconnect([G, lag, dist, sens, *blocks, rattle, effort],
+                        inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
+                        name="aris_design_plant", check_unused=False)
+    P = ct.ss(P.A, P.B, P.C, P.D, states=list(P.state_labels), inputs=inputs, outputs=outputs,
+              name="aris_design_plant")
+    return DesignPlant(
+        P=P, nmeas=len(y_names), ncon=6, w_names=tuple(w_st + w_dir + n_names),
+        u_names=tuple(u_names), z_names=tuple(z_acc + z_rat + z_u), y_names=tuple(y_names),
+        linear=G, measurement_names=tuple(meas),
+        command_names=tuple(f"i_cmd{k + 1}" for k in range(n)), S_y=S_y, S_u=S_u,
+        actuators=actuators, sensors=sensors, disturbance=disturbance, weights=weights,
+        info=dict(info or {}))

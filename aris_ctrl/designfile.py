@@ -1,0 +1,320 @@
+"""Design files (``designs/*.toml``): what to synthesize, on which model, with which weights.
+
+Schema (every table and key; anything else is rejected with a
+:class:`~aris_ctrl.errors.DesignFileError` naming the file, the table and the key):
+
+``[design]``
+    ``name`` (default: the file's stem), ``description``,
+    ``method`` — one of :data:`METHODS` (required),
+    ``model`` — model file, relative to the design file (default: the embedded nominal model),
+    ``stiffness`` — the design model's joint stiffness: a variant name of the model file
+    (``"low"``, ``"moderate"``) or a number, lbf·ft/rad (default: the model file's),
+    ``umbilicals`` — keep the model file's umbilicals (default true),
+    ``sample_rate_hz`` — the discrete controller's rate (required, > 0),
+    ``discretization`` — ``"tustin"`` (default) or ``"zoh"``,
+    ``compare`` — other methods to run on the same plant for the report (list of names).
+``[actuators]``   ``force_per_ampere`` (lbf/A), ``bandwidth_hz``, ``force_limit`` (lbf).
+``[sensors]``     ``gap_noise`` (ft/√Hz), ``accelerometer_noise`` ((ft/s²)/√Hz, overrides
+                  the model file's, one value for every head).
+``[disturbance]`` ``stator_acceleration_ug`` (µg/√Hz), ``stator_angular_acceleration``
+                  (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz).
+``[weights.acceleration]`` ``dc_gain``, ``hf_gain``, ``zero_hz``, ``order``, ``rolloff_hz``,
+                  ``rolloff_order`` (see :class:`aris_ctrl.design_plant.Weights`).
+``[weights.rattle]`` ``corner_hz``.     ``[weights.effort]`` ``weight``.
+``[limits]``      ``rattle_space`` (ft, largest gap excursion), ``force_limit`` (lbf; default:
+                  the actuators').
+``[synthesis]``   ``strictly_proper`` (LMI: D_K = 0), ``gamma_slack`` (LMI second phase:
+                  relative γ allowance for a well-conditioned controller), ``time_limit`` (s).
+``[validation]``  ``enabled``, ``frequencies_hz``, ``amplitude_ft`` (sine-dwell relative motion),
+                  ``periods``, ``sampled`` (also the zero-order-hold loop), ``duration_s``
+                  (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
+                  time and stator acceleration, relative to the design file),
+                  ``spectrum_factor`` (ISS-like level / requirement), ``output_rate_hz``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .design_plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
+from .errors import DesignFileError
+
+__all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir"]
+
+#: Synthesis methods a design file may name (see :mod:`aris_ctrl.synthesis`).
+METHODS = ("lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state")
+
+
+@dataclass(frozen=True)
+class ValidationSpec:
+    """Closed-loop validation settings on the nonlinear plant."""
+
+    enabled: bool = True
+    frequencies_hz: tuple = (0.01, 0.1, 1.0, 10.0, 100.0)
+    amplitude_ft: float = 0.005
+    periods: float = 2.0
+    sampled: bool = True
+    duration_s: float = 200.0
+    seed: int = 1
+    spectrum: str = "iss"
+    spectrum_factor: float = 10.0
+    output_rate_hz: float = 200.0
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """A validated design file."""
+
+    path: Path
+    sha256: str
+    name: str
+    description: str
+    method: str
+    model: Path | None
+    stiffness: object  # str (variant) | float | None
+    umbilicals: bool
+    sample_rate_hz: float
+    discretization: str
+    compare: tuple
+    actuators: ActuatorData
+    sensors: SensorData
+    disturbance: DisturbanceData
+    weights: Weights
+    rattle_space: float
+    force_limit: float
+    synthesis: dict = field(default_factory=dict)
+    validation: ValidationSpec = field(default_factory=ValidationSpec)
+
+    @property
+    def sample_time(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+
+def designs_dir() -> Path:
+    """The repository's ``designs/`` folder (next to ``aris_ctrl/``)."""
+    return Path(__file__).resolve().parents[1] / "designs"
+
+
+class _Reader:
+    def __init__(self, path: Path, doc: dict):
+        self.path, self.doc = path, doc
+
+    def fail(self, table, key, expected):
+        raise DesignFileError(self.path, table, key, expected)
+
+    def table(self, name, allowed, required=False) -> dict:
+        parts = name.split(".")
+        tab = self.doc
+        for p in parts:
+            if p not in tab:
+                if required:
+                    self.fail(None if len(parts) == 1 else ".".join(parts[:-1]), p,
+                              f"a [{name}] table (missing)")
+                return {}
+            tab = tab[p]
+            if not isinstance(tab, dict):
+                self.fail(None, name, f"a table, got {type(tab).__name__}")
+        for k in tab:
+            if isinstance(tab[k], dict) and name == "weights":
+                continue
+            if k not in allowed:
+                self.fail(name, k, f"a known key ({', '.join(sorted(allowed))})")
+        return tab
+
+    def number(self, tab, table, key, default=None, *, positive=False, nonneg=False,
+               integer=False, allow_inf=False):
+        if key not in tab:
+            if default is None:
+                self.fail(table, key, "a number (missing)")
+            return default
+        v = tab[key]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            self.fail(table, key, f"a number, got {v!r}")
+        v = float(v)
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            self.fail(table, key, f"a finite number, got {v!r}")
+        if positive and not v > 0:
+            self.fail(table, key, f"a positive number, got {v!r}")
+        if nonneg and v < 0:
+            self.fail(table, key, f"a non-negative number, got {v!r}")
+        if integer:
+            if v != int(v):
+                self.fail(table, key, f"an integer, got {v!r}")
+            return int(v)
+        return v
+
+    def string(self, tab, table, key, default=None, choices=None):
+        if key not in tab:
+            if default is None:
+                self.fail(table, key, "a string (missing)")
+            return default
+        v = tab[key]
+        if not isinstance(v, str):
+            self.fail(table, key, f"a string, got {v!r}")
+        if choices is not None and v not in choices:
+            self.fail(table, key, f"one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def boolean(self, tab, table, key, default):
+        if key not in tab:
+            return default
+        v = tab[key]
+        if not isinstance(v, bool):
+            self.fail(table, key, f"true or false, got {v!r}")
+        return v
+
+
+def load_design(path) -> DesignSpec:
+    """Load and validate a design file.
+
+    Raises
+    ------
+    DesignFileError
+        Naming the file, the table and the key, and what was expected.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DesignFileError(path, None, "*", f"a readable design file ({exc.strerror or exc})"
+                              ) from exc
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise DesignFileError(path, None, "*", "a UTF-8 text file") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignFileError(path, None, "*", f"valid TOML ({exc})") from exc
+    rd = _Reader(path, doc)
+    top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
+           "validation"}
+    for k in doc:
+        if k not in top:
+            rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
+
+    d = rd.table("design", {"name", "description", "method", "model", "stiffness",
+                            "umbilicals", "sample_rate_hz", "discretization", "compare"},
+                 required=True)
+    method = rd.string(d, "design", "method", choices=METHODS)
+    model = None
+    if "model" in d:
+        m = rd.string(d, "design", "model")
+        model = (path.parent / m).resolve()
+        if not model.is_file():
+            rd.fail("design", "model", f"an existing model file, {model} is not one")
+    stiffness = None
+    if "stiffness" in d:
+        s = d["stiffness"]
+        if isinstance(s, str):
+            stiffness = s
+        else:
+            stiffness = rd.number(d, "design", "stiffness", nonneg=True)
+    compare = d.get("compare", [])
+    if not isinstance(compare, list) or any(c not in METHODS for c in compare):
+        rd.fail("design", "compare", f"a list of methods among {', '.join(METHODS)}")
+
+    a = rd.table("actuators", {"force_per_ampere", "bandwidth_hz", "force_limit"})
+    dflt = ActuatorData()
+    act = ActuatorData(
+        force_per_ampere=rd.number(a, "actuators", "force_per_ampere", dflt.force_per_ampere,
+                                   positive=True),
+        bandwidth_hz=rd.number(a, "actuators", "bandwidth_hz", dflt.bandwidth_hz,
+                               positive=True),
+        force_limit=rd.number(a, "actuators", "force_limit", dflt.force_limit, positive=True))
+
+    s = rd.table("sensors", {"gap_noise", "accelerometer_noise"})
+    acc_noise = ()
+    if "accelerometer_noise" in s:
+        acc_noise = rd.number(s, "sensors", "accelerometer_noise", positive=True)
+    sens = SensorData(accelerometer_noise=acc_noise,
+                      gap_noise=rd.number(s, "sensors", "gap_noise", SensorData().gap_noise,
+                                          positive=True))
+
+    t = rd.table("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
+                                 "direct_force", "direct_torque"})
+    dd = DisturbanceData()
+    dist = DisturbanceData(
+        stator_acceleration=MICRO_G * rd.number(t, "disturbance", "stator_acceleration_ug",
+                                                dd.stator_acceleration / MICRO_G,
+                                                positive=True),
+        stator_angular_acceleration=rd.number(t, "disturbance", "stator_angular_acceleration",
+                                              dd.stator_angular_acceleration, positive=True),
+        direct_force=rd.number(t, "disturbance", "direct_force", dd.direct_force,
+                               positive=True),
+        direct_torque=rd.number(t, "disturbance", "direct_torque", dd.direct_torque,
+                                positive=True))
+
+    rd.table("weights", set())
+    wd = Weights()
+    wa = rd.table("weights.acceleration", {"dc_gain", "hf_gain", "zero_hz", "order",
+                                           "rolloff_hz", "rolloff_order"})
+    tb = "weights.acceleration"
+    wr = rd.table("weights.rattle", {"corner_hz"})
+    we = rd.table("weights.effort", {"weight"})
+    weights = Weights(
+        accel_dc_gain=rd.number(wa, tb, "dc_gain", wd.accel_dc_gain, positive=True),
+        accel_hf_gain=rd.number(wa, tb, "hf_gain", wd.accel_hf_gain, positive=True),
+        accel_zero_hz=rd.number(wa, tb, "zero_hz", wd.accel_zero_hz, positive=True),
+        accel_order=rd.number(wa, tb, "order", wd.accel_order, positive=True, integer=True),
+        accel_rolloff_hz=rd.number(wa, tb, "rolloff_hz", wd.accel_rolloff_hz, positive=True,
+                                   allow_inf=True),
+        accel_rolloff_order=rd.number(wa, tb, "rolloff_order", wd.accel_rolloff_order,
+                                      nonneg=True, integer=True),
+        rattle_corner_hz=rd.number(wr, "weights.rattle", "corner_hz", wd.rattle_corner_hz,
+                                   positive=True),
+        effort=rd.number(we, "weights.effort", "weight", wd.effort, positive=True))
+    if not weights.accel_dc_gain < weights.accel_hf_gain:
+        rd.fail(tb, "dc_gain", f"less than hf_gain ({weights.accel_hf_gain:g})")
+
+    lim = rd.table("limits", {"rattle_space", "force_limit"})
+    rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
+    flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
+
+    sy = rd.table("synthesis", {"strictly_proper", "gamma_slack", "time_limit"})
+    synthesis = {"strictly_proper": rd.boolean(sy, "synthesis", "strictly_proper", False),
+                 "gamma_slack": rd.number(sy, "synthesis", "gamma_slack", 5e-4, positive=True),
+                 "time_limit": rd.number(sy, "synthesis", "time_limit", 600.0, positive=True)}
+
+    v = rd.table("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
+                                "sampled", "duration_s", "seed", "spectrum",
+                                "spectrum_factor", "output_rate_hz"})
+    vd = ValidationSpec()
+    freqs = v.get("frequencies_hz", list(vd.frequencies_hz))
+    if (not isinstance(freqs, list) or not freqs
+            or any(isinstance(f, bool) or not isinstance(f, int | float) or not f > 0
+                   for f in freqs)):
+        rd.fail("validation", "frequencies_hz", "a non-empty list of positive frequencies, Hz")
+    spectrum = rd.string(v, "validation", "spectrum", vd.spectrum)
+    if spectrum != "iss":
+        sp = (path.parent / spectrum).resolve()
+        if not sp.is_file():
+            rd.fail("validation", "spectrum", f"'iss' or an existing file, {sp} is not one")
+        spectrum = str(sp)
+    val = ValidationSpec(
+        enabled=rd.boolean(v, "validation", "enabled", vd.enabled),
+        frequencies_hz=tuple(float(f) for f in freqs),
+        amplitude_ft=rd.number(v, "validation", "amplitude_ft", vd.amplitude_ft, positive=True),
+        periods=rd.number(v, "validation", "periods", vd.periods, positive=True),
+        sampled=rd.boolean(v, "validation", "sampled", vd.sampled),
+        duration_s=rd.number(v, "validation", "duration_s", vd.duration_s, positive=True),
+        seed=rd.number(v, "validation", "seed", vd.seed, nonneg=True, integer=True),
+        spectrum=spectrum,
+        spectrum_factor=rd.number(v, "validation", "spectrum_factor", vd.spectrum_factor,
+                                  positive=True),
+        output_rate_hz=rd.number(v, "validation", "output_rate_hz", vd.output_rate_hz,
+                                 positive=True))
+
+    return DesignSpec(
+        path=path, sha256=hashlib.sha256(raw).hexdigest(),
+        name=rd.string(d, "design", "name", path.stem),
+        description=rd.string(d, "design", "description", ""), method=method, model=model,
+        stiffness=stiffness, umbilicals=rd.boolean(d, "design", "umbilicals", True),
+        sample_rate_hz=rd.number(d, "design", "sample_rate_hz", positive=True),
+        discretization=rd.string(d, "design", "discretization", "tustin",
+                                 choices=("tustin", "zoh")),
+        compare=tuple(compare), actuators=act, sensors=sens, disturbance=dist,
+        weights=weights, rattle_space=rattle, force_limit=flim, synthesis=synthesis,
+        validation=val)

@@ -1,0 +1,553 @@
+"""Controller synthesis on a :class:`~aris_ctrl.design_plant.DesignPlant`.
+
+One function per method, one result type (:class:`SynthesisResult`):
+
+===================  ===========================================================  ==========
+function             method                                                       feedback
+===================  ===========================================================  ==========
+:func:`lqr`          ``control.lqr`` on the generalized plant (Q = C1ᵀC1, …)      state
+:func:`lqg`          LQR gain on a Kalman estimator (``control.lqe``)              output
+:func:`h2`           ``control.h2syn`` (slycot sb10hd)                             output
+:func:`hinf`         γ-iteration on the Riccati equations (slycot sb10ad, the      output
+                     routine of ``control.hinfsyn``)
+:func:`hinf_lmi_state` bounded-real lemma LMI, cvxpy + Clarabel, γ minimised        state
+:func:`hinf_lmi`     output-feedback LMI (Scherer's change of variables),          output
+                     cvxpy + Clarabel, γ minimised, controller reconstructed
+===================  ===========================================================  ==========
+
+**Never trust a claimed γ.**  Every result carries the closed-loop H∞ norm computed from the
+closed loop ``P.lft(K)`` itself (slycot ab13dd) beside what the solver claims: python-control's
+``hinfsyn`` (0.10.2, slycot 0.7.1) can claim a γ below what its controller achieves.  A
+closed loop that is not stable raises :class:`~aris_ctrl.errors.SynthesisError` (with the best
+γ and the solver status): no function here returns a destabilising controller.
+
+Numerics.  Before an LMI is set up the plant is balanced (a diagonal state similarity that
+evens the row and column sizes of ``[A B; C ·]``) and frequency-scaled (``s → ω₀ s`` with
+``ω₀`` the geometric mean of the plant's pole magnitudes), which keeps the LMI entries within
+a few decades; the controller is scaled back.  The output-feedback LMI minimises γ with the
+coupling tightened to ``[Y βI; βI X] ⪰ 0``, β = 1 + ``coupling_margin`` (1 %): at the
+unmodified optimum ``I − XY`` is singular and the reconstruction ``A_K = N⁻¹(…)M⁻ᵀ`` blows
+up; with the margin its eigenvalues stay beyond ``β² − 1`` and the controller is well
+conditioned, for a γ a hair above the optimum (``exact_gamma=True`` also solves for the
+optimum γ* itself, reported in ``solver["gamma_star"]``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .design_plant import DesignPlant
+from .errors import SynthesisError
+
+__all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
+           "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins"]
+
+
+@dataclass
+class SynthesisResult:
+    """What a synthesis produced.
+
+    Attributes
+    ----------
+    method : str
+    controller : control.StateSpace
+        On the design plant's normalised signals: ``y → u`` (output feedback) or
+        ``x → u`` (state feedback, ``u = controller.D @ x``).
+    closed_loop : control.StateSpace
+        ``w → z`` with the controller in place (normalised).
+    gamma : float or None
+        What the solver claims: γ for H∞ methods, the optimal cost (H2 norm) for LQ/H2.
+    norm : float
+        The achieved closed-loop norm of the method's kind, computed from ``closed_loop``.
+    hinf : float
+        The achieved closed-loop H∞ norm (every method, for comparison).
+    h2 : float
+        The achieved closed-loop H2 norm (``inf`` with a direct feedthrough).
+    norm_type : str
+        ``"inf"`` or ``"2"``: which of the two ``norm`` is.
+    state_feedback : bool
+    time : float
+        Wall-clock seconds of the synthesis (setup + solve + reconstruction).
+    solver : dict
+        Solver name, status, iterations, times, conditioning.
+    """
+
+    method: str
+    controller: ct.StateSpace
+    closed_loop: ct.StateSpace
+    gamma: float | None
+    norm: float
+    hinf: float
+    h2: float
+    norm_type: str
+    state_feedback: bool
+    time: float
+    solver: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """JSON-able figures of merit."""
+        return {"method": self.method, "gamma_claimed": self.gamma, "norm": self.norm,
+                "norm_type": self.norm_type, "hinf_achieved": self.hinf, "h2_achieved": self.h2,
+                "controller_order": self.controller.nstates,
+                "state_feedback": self.state_feedback, "time_s": self.time,
+                "solver": {k: v for k, v in self.solver.items()
+                           if isinstance(v, str | int | float | bool | type(None))}}
+
+
+# --------------------------------------------------------------------------- norms
+def hinf_norm(sys: ct.StateSpace, tol: float = 1e-8) -> float:
+    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance."""
+    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
+        return math.inf
+    if sys.nstates == 0:
+        return float(np.linalg.norm(sys.D, 2))
+    return float(ct.system_norm(sys, p="inf", tol=tol, print_warning=False))
+
+
+def h2_norm(sys: ct.StateSpace) -> float:
+    """H2 norm (``inf`` when unstable or with a direct feedthrough)."""
+    if np.any(sys.D != 0):
+        return math.inf
+    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
+        return math.inf
+    import scipy.linalg
+
+    Wc = scipy.linalg.solve_continuous_lyapunov(sys.A, -sys.B @ sys.B.T)
+    return float(np.sqrt(max(np.trace(sys.C @ Wc @ sys.C.T), 0.0)))
+
+
+def _blocks(P: ct.StateSpace, nmeas: int, ncon: int):
+    nw, nz = P.ninputs - ncon, P.noutputs - nmeas
+    return (P.A, P.B[:, :nw], P.B[:, nw:], P.C[:nz], P.C[nz:], P.D[:nz, :nw], P.D[:nz, nw:],
+            P.D[nz:, :nw], P.D[nz:, nw:])
+
+
+def _state_feedback_plant(dp: DesignPlant) -> ct.StateSpace:
+    """``P`` with the measurement replaced by the full state (y = x)."""
+    A, B1, B2, C1, _C2, D11, D12, _D21, _D22 = _blocks(dp.P, dp.nmeas, dp.ncon)
+    n = A.shape[0]
+    C = np.vstack([C1, np.eye(n)])
+    D = np.vstack([np.hstack([D11, D12]), np.zeros((n, B1.shape[1] + B2.shape[1]))])
+    return ct.ss(A, np.hstack([B1, B2]), C, D)
+
+
+def _finish(dp: DesignPlant, method: str, K: ct.StateSpace, gamma, t0: float, solver: dict,
+            norm_type: str, state_feedback: bool = False) -> SynthesisResult:
+    P = _state_feedback_plant(dp) if state_feedback else dp.P
+    nmeas = dp.P.nstates if state_feedback else dp.nmeas
+    CL = P.lft(K, nu=dp.ncon, ny=nmeas)
+    nz = dp.P.noutputs - dp.nmeas
+    CL = ct.ss(CL.A, CL.B, CL.C, CL.D, inputs=list(dp.w_names), outputs=list(dp.z_names[:nz]),
+               name=f"closed_loop_{method}")
+    eig = np.linalg.eigvals(CL.A) if CL.nstates else np.zeros(0)
+    max_re = float(eig.real.max()) if len(eig) else -math.inf
+    solver = {**solver, "max_closed_loop_real_part": max_re}
+    if not max_re < 0:
+        raise SynthesisError(
+            f"{method}: the controller does not stabilise the design plant (largest closed-loop "
+            f"real part {max_re:.3g}; solver status {solver.get('status')!r}, claimed "
+            f"gamma {gamma})", gamma=gamma, status=solver.get("status"), method=method)
+    hinf = hinf_norm(CL)
+    h2v = h2_norm(CL)
+    K = ct.ss(K.A, K.B, K.C, K.D, inputs=(list(dp.P.state_labels) if state_feedback
+                                          else list(dp.y_names)),
+              outputs=list(dp.u_names), name=f"K_{method}")
+    return SynthesisResult(method=method, controller=K, closed_loop=CL, gamma=gamma,
+                           norm=hinf if norm_type == "inf" else h2v, hinf=hinf, h2=h2v,
+                           norm_type=norm_type, state_feedback=state_feedback,
+                           time=time.perf_counter() - t0, solver=solver)
+
+
+# --------------------------------------------------------------------------- LQ / H2
+def _lq_weights(dp: DesignPlant):
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(dp.P, dp.nmeas, dp.ncon)
+    return A, B1, B2, C1, C2, D11, D12, D21, D22, C1.T @ C1, D12.T @ D12, C1.T @ D12
+
+
+def lqr(dp: DesignPlant) -> SynthesisResult:
+    """LQR on the generalized plant: ``∫ |z|² dt`` with ``z = C1 x + D12 u`` (state feedback).
+
+    The gain ``u = −K x`` uses all of ``P``'s states (plant, coil lags and weight states); it
+    is returned as a static controller (``controller.D = −K``).  ``gamma`` is the optimal
+    cost's square root for unit-intensity white ``w`` (``√tr(B1ᵀ S B1)``), ``norm`` the
+    achieved H2 norm.
+    """
+    t0 = time.perf_counter()
+    A, B1, B2, *_, Q, R, N = _lq_weights(dp)
+    try:
+        K, S, _E = ct.lqr(A, B2, Q, R, N)
+    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise several types
+        raise SynthesisError(f"lqr: {exc}", status=str(exc), method="lqr") from exc
+    n = A.shape[0]
+    Kc = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((dp.ncon, 0)), -K)
+    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1), 0.0)))
+    return _finish(dp, "lqr", Kc, cost, t0, {"solver": "control.lqr", "status": "ok"}, "2",
+                   state_feedback=True)
+
+
+def lqg(dp: DesignPlant) -> SynthesisResult:
+    """LQG: the LQR gain (:func:`control.lqr`) on a Kalman filter (:func:`control.lqe`).
+
+    The filter's noises are those of ``P``: process noise ``B1 w`` and measurement noise
+    ``D21 w`` with the same unit-intensity ``w`` (so ``RN = D21 D21ᵀ``, ``NN = D21ᵀ``) — the
+    H2-optimal output-feedback controller for ``P`` when ``D11 = 0``.
+    """
+    t0 = time.perf_counter()
+    A, B1, B2, C1, C2, D11, D12, D21, D22, Q, R, N = _lq_weights(dp)
+    try:
+        K, S, _ = ct.lqr(A, B2, Q, R, N)
+        L, Pf, _ = ct.lqe(A, B1, C2, np.eye(B1.shape[1]), D21 @ D21.T, D21.T)
+    except Exception as exc:  # noqa: BLE001
+        raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
+    Ak = A - B2 @ K - L @ C2 + L @ D22 @ K
+    Kc = ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas)))
+    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1) + np.trace(R @ K @ Pf @ K.T), 0.0)))
+    return _finish(dp, "lqg", Kc, cost, t0,
+                   {"solver": "control.lqr + control.lqe", "status": "ok"}, "2")
+
+
+def h2(dp: DesignPlant) -> SynthesisResult:
+    """H2-optimal output feedback by :func:`control.h2syn` (slycot sb10hd)."""
+    t0 = time.perf_counter()
+    try:
+        K = ct.h2syn(dp.P, dp.nmeas, dp.ncon)
+    except Exception as exc:  # noqa: BLE001
+        raise SynthesisError(f"h2syn: {exc}", status=str(exc), method="h2") from exc
+    res = _finish(dp, "h2", ct.ss(K), None, t0, {"solver": "control.h2syn", "status": "ok"},
+                  "2")
+    res.gamma = res.h2  # h2syn reports no cost of its own
+    return res
+
+
+# --------------------------------------------------------------------------- H∞ Riccati
+def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6) -> SynthesisResult:
+    """H∞ output feedback by the Riccati γ-iteration of slycot ``sb10ad``.
+
+    This is the routine behind :func:`control.hinfsyn`; it is called directly so that the
+    iteration can start from a finite ``gamma0`` (``hinfsyn`` starts at 1e100, which takes
+    about a minute on the ARIS design plant).  Starting points that are too small are
+    raised tenfold until the routine succeeds.  ``gamma`` is what sb10ad claims, ``norm``
+    what its controller achieves.
+    """
+    from slycot import sb10ad
+
+    t0 = time.perf_counter()
+    P = dp.P
+    g = gamma0 if gamma0 is not None else 100.0
+    last = None
+    for _ in range(12):
+        try:
+            out = sb10ad(P.nstates, P.ninputs, P.noutputs, dp.ncon, dp.nmeas, g, P.A, P.B,
+                         P.C, P.D, gtol=gtol)
+            break
+        except Exception as exc:  # noqa: BLE001 - slycot raises SlycotArithmeticError etc.
+            last = exc
+            g *= 10.0
+    else:
+        raise SynthesisError(f"hinf (sb10ad): no admissible controller up to gamma {g:.3g}: "
+                             f"{last}", gamma=None, status=str(last), method="hinf")
+    gam, Ak, Bk, Ck, Dk = out[0], out[1], out[2], out[3], out[4]
+    K = ct.ss(Ak, Bk, Ck, Dk)
+    return _finish(dp, "hinf", K, float(gam), t0,
+                   {"solver": "slycot.sb10ad", "status": "ok", "gamma0": g,
+                    "rcond": [float(r) for r in out[9]]}, "inf")
+
+
+# --------------------------------------------------------------------------- scaling
+def _scaled(P: ct.StateSpace, iters: int = 40):
+    """Balanced, frequency-scaled copy ``P_s(s) = P(ω₀ s)`` (same I/O, same norms)."""
+    A, B, C, D = P.A, P.B, P.C, P.D
+    n = A.shape[0]
+    sc = np.ones(n)
+    for _ in range(iters):
+        Ab = A * (sc[None, :] / sc[:, None])
+        r = np.abs(Ab).sum(1) - np.abs(np.diag(Ab)) + np.abs(B / sc[:, None]).sum(1)
+        c = np.abs(Ab).sum(0) - np.abs(np.diag(Ab)) + np.abs(C * sc[None, :]).sum(0)
+        ok = (r > 0) & (c > 0)
+        sc[ok] *= np.sqrt(r[ok] / c[ok])
+    ev = np.abs(np.linalg.eigvals(A))
+    ev = ev[ev > 1e-12]
+    w0 = float(np.exp(np.mean(np.log(ev)))) if len(ev) else 1.0
+    Ab = A * (sc[None, :] / sc[:, None])
+    Ps = ct.ss(Ab / w0, B / sc[:, None] / np.sqrt(w0), C * sc[None, :] / np.sqrt(w0), D)
+    return Ps, sc, w0
+
+
+def _unscale_controller(K: ct.StateSpace, w0: float) -> ct.StateSpace:
+    """Controller for ``P`` from one for ``P(ω₀ s)``: ``K(s) = K_s(s/ω₀)``."""
+    if K.nstates == 0:
+        return K
+    return ct.ss(K.A * w0, K.B * np.sqrt(w0), K.C * np.sqrt(w0), K.D)
+
+
+def _clarabel(prob, time_limit):
+    import cvxpy as cp
+
+    try:
+        prob.solve(solver=cp.CLARABEL, time_limit=float(time_limit))
+    except cp.error.SolverError as exc:
+        return "solver_error", str(exc)
+    return prob.status, None
+
+
+def _sym(M):
+    return (M + M.T) / 2
+
+
+# --------------------------------------------------------------------------- H∞ LMI
+def hinf_lmi_state(dp: DesignPlant, gamma_slack: float = 5e-4, eps: float = 1e-8,
+                   time_limit: float = 600.0) -> SynthesisResult:
+    """H∞ state feedback by the bounded-real lemma (cvxpy + Clarabel).
+
+    With ``Q = X⁻¹ ≻ 0`` and ``W = K Q`` the closed loop ``A + B2 K`` has H∞ norm < γ iff::
+
+        [ AQ + QAᵀ + B2W + WᵀB2ᵀ   B1    (C1Q + D12W)ᵀ ]
+        [ B1ᵀ                      −γI   D11ᵀ          ]  ≺ 0,
+        [ C1Q + D12W               D11   −γI           ]
+
+    γ is minimised, then the LMI is solved again at ``(1 + gamma_slack) γ*`` maximising the
+    smallest eigenvalue of Q (bounded above), and ``K = W Q⁻¹``.
+    """
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    P = _state_feedback_plant(dp)
+    Ps, sc, w0 = _scaled(dp.P)
+    A, B1, B2, C1, _C2, D11, D12, _D21, _D22 = _blocks(Ps, dp.nmeas, dp.ncon)
+    n, nw, nz, nu = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1]
+    Q = cp.Variable((n, n), symmetric=True)
+    W = cp.Variable((nu, n))
+    g = cp.Variable()
+
+    def lmi(gam):
+        M = cp.bmat([[A @ Q + Q @ A.T + B2 @ W + W.T @ B2.T, B1, (C1 @ Q + D12 @ W).T],
+                     [B1.T, -gam * np.eye(nw), D11.T],
+                     [C1 @ Q + D12 @ W, D11, -gam * np.eye(nz)]])
+        return _sym(M) << -eps * np.eye(n + nw + nz)
+
+    prob = cp.Problem(cp.Minimize(g), [lmi(g), Q >> eps * np.eye(n)])
+    status, err = _clarabel(prob, time_limit)
+    info = {"solver": "cvxpy/CLARABEL", "status": status, "phase1_status": status,
+            "omega0": w0, "n": n, "lmi_size": n + nw + nz}
+    if status not in ("optimal", "optimal_inaccurate") or g.value is None:
+        raise SynthesisError(f"hinf_lmi_state: the LMI is {status} ({err or 'no solution'})",
+                             gamma=None, status=status, method="hinf_lmi_state")
+    gstar = float(g.value)
+    info["phase1_time"] = prob.solver_stats.solve_time
+    Qv, Wv = Q.value, W.value
+    gam = gstar * (1 + gamma_slack)
+    beta = cp.Variable()
+    qmax = 10.0 * float(np.linalg.eigvalsh(Qv).max())
+    prob2 = cp.Problem(cp.Maximize(beta), [lmi(gam), Q >> beta * np.eye(n),
+                                           Q << qmax * np.eye(n)])
+    status2, _ = _clarabel(prob2, time_limit)
+    info["phase2_status"] = status2
+    if status2 in ("optimal", "optimal_inaccurate") and Q.value is not None:
+        Qv, Wv = Q.value, W.value
+    else:
+        gam = gstar
+    Ks = Wv @ np.linalg.inv(Qv)  # u = K x_scaled; x_scaled = diag(1/sc) x
+    Kx = Ks / sc[None, :]
+    K = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((nu, 0)), Kx)
+    info["gamma_star"] = gstar
+    del P
+    return _finish(dp, "hinf_lmi_state", K, float(gam), t0, info, "inf", state_feedback=True)
+
+
+def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bool = False,
+             exact_gamma: bool = False, eps: float = 1e-8,
+             time_limit: float = 600.0) -> SynthesisResult:
+    """H∞ output feedback by LMIs (Scherer, Gahinet & Chilali's change of variables).
+
+    Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
+
+        [ AY+YAᵀ+B2Ĉ+ĈᵀB2ᵀ   *                    *                 *  ]
+        [ Â+(A+B2D̂C2)ᵀ       AᵀX+XA+B̂C2+C2ᵀB̂ᵀ    *                 *  ]  ≺ 0,
+        [ (B1+B2D̂D21)ᵀ       (XB1+B̂D21)ᵀ          −γI               *  ]
+        [ C1Y+D12Ĉ           C1+D12D̂C2            D11+D12D̂D21      −γI ]
+
+        [ Y  I ]
+        [ I  X ]  ≻ 0.
+
+    The controller follows from ``M Nᵀ = I − XY`` (here ``M = I``): ``D_K = D̂``,
+    ``C_K = (Ĉ − D_K C2 Y) M⁻ᵀ``, ``B_K = N⁻¹(B̂ − X B2 D_K)``,
+    ``A_K = N⁻¹(Â − N B_K C2 Y − X B2 C_K Mᵀ − X(A + B2 D_K C2)Y) M⁻ᵀ``.
+
+    Raises
+    ------
+    SynthesisError
+        When the LMI is infeasible or the solver fails (with its status), or when the
+        reconstructed controller does not stabilise the plant.
+    """
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    Ps, _sc, w0 = _scaled(dp.P)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(Ps, dp.nmeas, dp.ncon)
+    if np.any(D22 != 0):
+        raise SynthesisError("hinf_lmi: the design plant has D22 ≠ 0 (not supported)",
+                             method="hinf_lmi", status="D22")
+    n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+    X = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, n), symmetric=True)
+    Ah = cp.Variable((n, n))
+    Bh = cp.Variable((n, ny))
+    Ch = cp.Variable((nu, n))
+    Dh = np.zeros((nu, ny)) if strictly_proper else cp.Variable((nu, ny))
+    g = cp.Variable()
+    I_n = np.eye(n)
+
+    def lmi(gam):
+        M11 = A @ Y + Y @ A.T + B2 @ Ch + (B2 @ Ch).T
+        M21 = Ah + (A + B2 @ Dh @ C2).T
+        M22 = A.T @ X + X @ A + Bh @ C2 + (Bh @ C2).T
+        M31 = (B1 + B2 @ Dh @ D21).T
+        M32 = (X @ B1 + Bh @ D21).T
+        M41 = C1 @ Y + D12 @ Ch
+        M42 = C1 + D12 @ Dh @ C2
+        M43 = D11 + D12 @ Dh @ D21
+        L = cp.bmat([[M11, M21.T, M31.T, M41.T], [M21, M22, M32.T, M42.T],
+                     [M31, M32, -gam * np.eye(nw), M43.T], [M41, M42, M43, -gam * np.eye(nz)]])
+        return _sym(L) << -eps * np.eye(2 * n + nw + nz)
+
+    def coupling(beta):
+        return _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> eps * np.eye(2 * n)
+
+    info = {"solver": "cvxpy/CLARABEL", "omega0": w0, "n": n, "lmi_size": 2 * n + nw + nz}
+    gstar = None
+    if exact_gamma:  # the LMI optimum itself, without the coupling margin
+        prob = cp.Problem(cp.Minimize(g), [lmi(g), coupling(1.0)])
+        status, err = _clarabel(prob, time_limit)
+        info.update(phase1_status=status,
+                    phase1_time=prob.solver_stats.solve_time if prob.solver_stats else None)
+        if status in ("optimal", "optimal_inaccurate") and g.value is not None:
+            gstar = float(g.value)
+            info["gamma_star"] = gstar
+    prob2 = cp.Problem(cp.Minimize(g), [lmi(g), coupling(1.0 + coupling_margin)])
+    status, err = _clarabel(prob2, time_limit)
+    info.update(status=status, beta=1.0 + coupling_margin,
+                solve_time=prob2.solver_stats.solve_time if prob2.solver_stats else None,
+                iterations=prob2.solver_stats.num_iters if prob2.solver_stats else None)
+    if status not in ("optimal", "optimal_inaccurate") or g.value is None or X.value is None:
+        raise SynthesisError(f"hinf_lmi: the LMI is {status} ({err or 'no solution'})",
+                             gamma=gstar, status=status, method="hinf_lmi")
+    gam = float(g.value)
+    sol = [X.value, Y.value, Ah.value, Bh.value, Ch.value,
+           np.zeros((nu, ny)) if strictly_proper else Dh.value]
+    Xv, Yv, Ahv, Bhv, Chv, Dk = sol
+    K = _reconstruct(A, B2, C2, Xv, Yv, Ahv, Bhv, Chv, Dk, info)
+    K = _unscale_controller(K, w0)
+    return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
+
+
+def _reconstruct(A, B2, C2, X, Y, Ah, Bh, Ch, Dk, info, rtol=1e-9):
+    """Controller from the LMI variables, with ``N Mᵀ = I − XY`` split by an SVD
+    (``N = U Σ^½``, ``M = V Σ^½``); directions where ``I − XY`` is singular to ``rtol``
+    (the optimum's degenerate controller states) are dropped, which gives a controller of
+    order ``rank(I − XY)``."""
+    n = A.shape[0]
+    U, sv, Vt = np.linalg.svd(np.eye(n) - X @ Y)
+    k = int(np.sum(sv > rtol * sv[0]))
+    info["cond_I_minus_XY"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    info["controller_order"] = k
+    r = np.sqrt(sv[:k])
+    N = U[:, :k] * r[None, :]
+    M = Vt[:k].T * r[None, :]
+    Ni = (U[:, :k] / r[None, :]).T  # left inverse of N
+    Mi = (Vt[:k].T / r[None, :])  # Mᵀ Mi = I
+    Ck = (Ch - Dk @ C2 @ Y) @ Mi
+    Bk = Ni @ (Bh - X @ B2 @ Dk)
+    Ak = Ni @ (Ah - N @ Bk @ C2 @ Y - X @ B2 @ Ck @ M.T - X @ (A + B2 @ Dk @ C2) @ Y) @ Mi
+    return ct.ss(Ak, Bk, Ck, Dk)
+
+
+# --------------------------------------------------------------------------- dispatch
+METHODS = {"lqr": lqr, "lqg": lqg, "h2": h2, "hinf": hinf, "hinf_lmi": hinf_lmi,
+           "hinf_lmi_state": hinf_lmi_state}
+
+
+def synthesize(dp: DesignPlant, method: str, **options) -> SynthesisResult:
+    """Run the synthesis ``method`` (a key of :data:`METHODS`) with its options."""
+    if method not in METHODS:
+        raise SynthesisError(f"unknown synthesis method {method!r} (known: "
+                             f"{', '.join(METHODS)})", method=method, status="unknown")
+    return METHODS[method](dp, **options)
+
+
+# --------------------------------------------------------------------------- after synthesis
+def discretize(K: ct.StateSpace, dt: float, method: str = "tustin") -> ct.StateSpace:
+    """The controller sampled at ``dt`` (``control.sample_system``), names kept."""
+    Kd = ct.sample_system(K, dt, method=method)
+    return ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, dt=dt, inputs=list(K.input_labels),
+                 outputs=list(K.output_labels), name=f"{K.name}_d")
+
+
+def stability_margins(dp: DesignPlant, K_phys: ct.StateSpace, freqs_hz=None) -> dict:
+    """Margins of the loop broken at the coil commands (physical controller, 8 coils).
+
+    Returns the multivariable disk margin ``α = min_ω σ_min(I + L(jω))`` (simultaneous gain
+    margin ``[1/(1+α), 1/(1−α)]``, phase margin ``2 asin(α/2)``) and loop-at-a-time gain and
+    phase margins of each coil (the other loops closed).
+    """
+    G = dp.analysis_plant()
+    n = dp.n_act
+    meas = list(dp.measurement_names)
+    cmds = list(dp.command_names)
+    Gu = G[[list(G.output_labels).index(m) for m in meas],
+           [list(G.input_labels).index(c) for c in cmds]]
+    dt = K_phys.dt
+    if dt not in (0, None):
+        Gu = ct.sample_system(ct.ss(Gu.A, Gu.B, Gu.C, Gu.D), dt, method="zoh")
+    f = np.logspace(-3, np.log10(0.45 / dt) if dt else 3, 400) if freqs_hz is None else \
+        np.asarray(freqs_hz)
+    L = ct.ss(K_phys.A, K_phys.B, K_phys.C, K_phys.D, dt=K_phys.dt) * ct.ss(
+        Gu.A, Gu.B, Gu.C, Gu.D, dt=Gu.dt)
+    Lf = L.frequency_response(2 * np.pi * f).fresp  # (n, n, nf); L = K G with u → −u feedback
+    # the controller's sign convention: u = K y (positive feedback), so the return difference
+    # is I − L
+    smin = np.array([np.linalg.svd(np.eye(n) - Lf[:, :, k], compute_uv=False).min()
+                     for k in range(len(f))])
+    alpha = float(smin.min())
+    out = {"disk_alpha": alpha,
+           "disk_gain_margin": [1.0 / (1.0 + alpha), (1.0 / (1.0 - alpha)) if alpha < 1
+                                else math.inf],
+           "disk_phase_margin_deg": math.degrees(2 * math.asin(min(alpha / 2, 1.0))),
+           "disk_frequency_hz": float(f[int(np.argmin(smin))])}
+    gms, pms = [], []
+    for i in range(n):
+        # loop i broken, others closed: L_i = −[ (I − L)^-1 ... ]; use the SISO formula
+        # l_i(jω) = 1 − 1/[(I − L)^{-1}]_ii
+        li = np.array([1.0 - 1.0 / np.linalg.inv(np.eye(n) - Lf[:, :, k])[i, i]
+                       for k in range(len(f))])
+        gm, pm = _siso_margins(-li, f)
+        gms.append(gm)
+        pms.append(pm)
+    out["loop_gain_margins_db"] = gms
+    out["loop_phase_margins_deg"] = pms
+    return out
+
+
+def _siso_margins(l: np.ndarray, f: np.ndarray):
+    """Gain (dB) and phase (deg) margins of a negative-feedback loop gain sampled on ``f``:
+    the smallest over every crossing of |l| = 1 (phase) and of ∠l = ±180° with |l| < 1."""
+    mag = np.abs(l)
+    pm = math.inf
+    for k in range(len(f) - 1):
+        if (mag[k] - 1) * (mag[k + 1] - 1) <= 0 and mag[k] != mag[k + 1]:
+            t = (1 - mag[k]) / (mag[k + 1] - mag[k])
+            z = l[k] + t * (l[k + 1] - l[k])
+            pm = min(pm, 180.0 - abs(math.degrees(np.angle(z))))
+    gm = math.inf
+    im = l.imag
+    for k in range(len(f) - 1):
+        if im[k] * im[k + 1] <= 0 and im[k] != im[k + 1]:
+            t = -im[k] / (im[k + 1] - im[k])
+            re = l[k].real + t * (l[k + 1].real - l[k].real)
+            if -1 < re < 0:
+                gm = min(gm, -20 * math.log10(-re))
+    return float(gm), float(pm)
