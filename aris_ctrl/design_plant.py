@@ -176,7 +176,13 @@ class Weights:
     rattle_corner_hz : float
         ω_r/2π: the relative-motion weight is ω_r² (pass-through below about this).
     effort : float
-        ρ, the weight on the normalised current command.
+        ρ, the weight on the normalised command at low frequency.
+    effort_corner_hz : float
+        Above this the effort weight rises (``inf``: a constant weight), to
+        ``effort · effort_hf_ratio``: ``W_u(s) = ρ (1 + s/ω_u)/(1 + s/(k ω_u))`` — this is
+        what keeps the loop's bandwidth below what the coils and the sample rate allow.
+    effort_hf_ratio : float
+        k.
     """
 
     accel_dc_gain: float = 0.5
@@ -187,6 +193,8 @@ class Weights:
     accel_rolloff_order: int = 1
     rattle_corner_hz: float = 0.02
     effort: float = 0.1
+    effort_corner_hz: float = math.inf
+    effort_hf_ratio: float = 100.0
 
 
 def acceleration_weight(w: Weights) -> ct.TransferFunction:
@@ -539,7 +547,16 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     z_rat = [f"z_rat_{a}" for a in AXES]
     rattle = _static(np.diag(wr2 / d_scale), list(AXES), z_rat, "W_rattle")
     z_u = [f"z_{u}" for u in u_names]
-    effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
+    if math.isfinite(weights.effort_corner_hz):
+        wu = 2 * math.pi * weights.effort_corner_hz
+        k = weights.effort_hf_ratio
+        # ρ (1 + s/ω)/(1 + s/(kω)) = ρk + ρ(1 − k)·kω/(s + kω)
+        a = -k * wu
+        effort = ct.ss(a * np.eye(6), np.eye(6), weights.effort * (1 - k) * k * wu * np.eye(6),
+                       weights.effort * k * np.eye(6), inputs=u_names, outputs=z_u,
+                       states=[f"wu_{a_}" for a_ in AXES], name="W_effort")
+    else:
+        effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
 
     inputs = w_st + w_dir + n_names + u_names
     outputs = z_acc + z_rat + z_u + y_names

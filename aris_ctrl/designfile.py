@@ -20,11 +20,13 @@ Schema (every table and key; anything else is rejected with a
                   (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz).
 ``[weights.acceleration]`` ``dc_gain``, ``hf_gain``, ``zero_hz``, ``order``, ``rolloff_hz``,
                   ``rolloff_order`` (see :class:`aris_ctrl.design_plant.Weights`).
-``[weights.rattle]`` ``corner_hz``.     ``[weights.effort]`` ``weight``.
+``[weights.rattle]`` ``corner_hz``.
+``[weights.effort]`` ``weight``, ``corner_hz``, ``hf_ratio``.
 ``[limits]``      ``rattle_space`` (ft, largest gap excursion), ``force_limit`` (lbf; default:
                   the actuators').
-``[synthesis]``   ``strictly_proper`` (LMI: D_K = 0), ``gamma_slack`` (LMI second phase:
-                  relative γ allowance for a well-conditioned controller), ``time_limit`` (s).
+``[synthesis]``   options of the method: ``suboptimality`` (Riccati H∞: central controller
+                  at this multiple of γ_opt), ``strictly_proper`` (LMI: D_K = 0),
+                  ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s).
 ``[validation]``  ``enabled``, ``frequencies_hz``, ``amplitude_ft`` (sine-dwell relative motion),
                   ``periods``, ``sampled`` (also the zero-order-hold loop), ``duration_s``
                   (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
@@ -253,7 +255,7 @@ def load_design(path) -> DesignSpec:
                                            "rolloff_hz", "rolloff_order"})
     tb = "weights.acceleration"
     wr = rd.table("weights.rattle", {"corner_hz"})
-    we = rd.table("weights.effort", {"weight"})
+    we = rd.table("weights.effort", {"weight", "corner_hz", "hf_ratio"})
     weights = Weights(
         accel_dc_gain=rd.number(wa, tb, "dc_gain", wd.accel_dc_gain, positive=True),
         accel_hf_gain=rd.number(wa, tb, "hf_gain", wd.accel_hf_gain, positive=True),
@@ -265,7 +267,11 @@ def load_design(path) -> DesignSpec:
                                       nonneg=True, integer=True),
         rattle_corner_hz=rd.number(wr, "weights.rattle", "corner_hz", wd.rattle_corner_hz,
                                    positive=True),
-        effort=rd.number(we, "weights.effort", "weight", wd.effort, positive=True))
+        effort=rd.number(we, "weights.effort", "weight", wd.effort, positive=True),
+        effort_corner_hz=rd.number(we, "weights.effort", "corner_hz", wd.effort_corner_hz,
+                                   positive=True, allow_inf=True),
+        effort_hf_ratio=rd.number(we, "weights.effort", "hf_ratio", wd.effort_hf_ratio,
+                                  positive=True))
     if not weights.accel_dc_gain < weights.accel_hf_gain:
         rd.fail(tb, "dc_gain", f"less than hf_gain ({weights.accel_hf_gain:g})")
 
@@ -273,10 +279,16 @@ def load_design(path) -> DesignSpec:
     rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
     flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
 
-    sy = rd.table("synthesis", {"strictly_proper", "gamma_slack", "time_limit"})
-    synthesis = {"strictly_proper": rd.boolean(sy, "synthesis", "strictly_proper", False),
-                 "gamma_slack": rd.number(sy, "synthesis", "gamma_slack", 5e-4, positive=True),
-                 "time_limit": rd.number(sy, "synthesis", "time_limit", 600.0, positive=True)}
+    sy = rd.table("synthesis", {"strictly_proper", "coupling_margin", "time_limit",
+                                "suboptimality"})
+    synthesis = {}
+    if "strictly_proper" in sy:
+        synthesis["strictly_proper"] = rd.boolean(sy, "synthesis", "strictly_proper", False)
+    for key in ("coupling_margin", "time_limit", "suboptimality"):
+        if key in sy:
+            synthesis[key] = rd.number(sy, "synthesis", key, positive=True)
+    if synthesis.get("suboptimality", 1.0) < 1.0:
+        rd.fail("synthesis", "suboptimality", "a number ≥ 1")
 
     v = rd.table("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
                                 "sampled", "duration_s", "seed", "spectrum",

@@ -225,7 +225,8 @@ def h2(dp: DesignPlant) -> SynthesisResult:
 
 
 # --------------------------------------------------------------------------- H∞ Riccati
-def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6) -> SynthesisResult:
+def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
+         suboptimality: float = 1.0) -> SynthesisResult:
     """H∞ output feedback by the Riccati γ-iteration of slycot ``sb10ad``.
 
     This is the routine behind :func:`control.hinfsyn`; it is called directly so that the
@@ -233,6 +234,11 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6) -> Sy
     about a minute on the ARIS design plant).  Starting points that are too small are
     raised tenfold until the routine succeeds.  ``gamma`` is what sb10ad claims, ``norm``
     what its controller achieves.
+
+    ``suboptimality`` > 1 then recomputes the central controller at ``suboptimality · γ``
+    (sb10ad ``job=4``): the near-optimal central controller has nearly singular
+    ``γ²I − X∞Y∞`` and very fast (often unstable) poles that no sampled implementation
+    can follow; a few per cent above the optimum gives a well-conditioned controller.
     """
     from slycot import sb10ad
 
@@ -251,11 +257,22 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6) -> Sy
     else:
         raise SynthesisError(f"hinf (sb10ad): no admissible controller up to gamma {g:.3g}: "
                              f"{last}", gamma=None, status=str(last), method="hinf")
-    gam, Ak, Bk, Ck, Dk = out[0], out[1], out[2], out[3], out[4]
+    gam = float(out[0])
+    info = {"solver": "slycot.sb10ad", "status": "ok", "gamma0": g, "gamma_optimal": gam,
+            "rcond": [float(r) for r in out[9]]}
+    if suboptimality > 1.0:
+        gam = gam * suboptimality
+        try:
+            out = sb10ad(P.nstates, P.ninputs, P.noutputs, dp.ncon, dp.nmeas, gam, P.A, P.B,
+                         P.C, P.D, job=4)
+        except Exception as exc:  # noqa: BLE001
+            raise SynthesisError(f"hinf (sb10ad): no central controller at gamma {gam:.6g}: "
+                                 f"{exc}", gamma=info["gamma_optimal"], status=str(exc),
+                                 method="hinf") from exc
+        info["suboptimality"] = suboptimality
+    Ak, Bk, Ck, Dk = out[1], out[2], out[3], out[4]
     K = ct.ss(Ak, Bk, Ck, Dk)
-    return _finish(dp, "hinf", K, float(gam), t0,
-                   {"solver": "slycot.sb10ad", "status": "ok", "gamma0": g,
-                    "rcond": [float(r) for r in out[9]]}, "inf")
+    return _finish(dp, "hinf", K, gam, t0, info, "inf")
 
 
 # --------------------------------------------------------------------------- scaling
