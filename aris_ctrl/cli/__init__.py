@@ -36,7 +36,7 @@ import sys
 import warnings
 
 from .. import __version__
-from ..errors import ArisError, ModelFileError, SingularConfigurationError
+from ..errors import ArisError, DesignFileError, ModelFileError, SingularConfigurationError
 
 __all__ = [
     "SUBCOMMANDS",
@@ -54,14 +54,15 @@ __all__ = [
 ]
 
 #: Modules of ``aris_ctrl.cli`` that provide a subcommand, in the order ``--help`` lists them.
-SUBCOMMANDS = ["info", "paper", "pose", "rattle_space", "linearize", "modes"]
+SUBCOMMANDS = ["info", "paper", "linearize", "modes", "pose", "rattle_space", "design"]
 
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 
 #: Toolbox errors that mean the user's input was bad (exit code 2); other ArisErrors exit 1.
-BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (ModelFileError, SingularConfigurationError)
+BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (ModelFileError, DesignFileError,
+                                                    SingularConfigurationError)
 
 PROG = "aris-design"
 

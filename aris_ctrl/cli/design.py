@@ -1,0 +1,206 @@
+"""``aris-design design | validate | report``: the main job and its checks.
+
+``design DESIGN.toml`` builds (or loads from the cache) the nonlinear model, synthesises the
+controller, validates it in closed loop on the nonlinear plant, and writes the gain files
+(``designs/out/NAME.{npz,mat,json}``) and a report folder (``designs/out/NAME_report/``:
+PNG plots, ``summary.md``, ``merits.json``).  Exit 1 when the validation or the ISS
+requirement check fails, 2 on a bad design file.  ``validate`` runs the same job into a
+temporary folder and only reports; ``report`` rewrites the report of an earlier run from
+its gain file's JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "design", help="the main job: synthesise, validate on the nonlinear plant, write gains",
+        description=__doc__.split("\n\n")[1])
+    p.add_argument("design", metavar="DESIGN.toml", help="design file (e.g. "
+                   "designs/hinf_default.toml)")
+    p.add_argument("--out", default=None, help="gain-file folder (default: designs/out "
+                   "beside the design file)")
+    p.add_argument("--report", default=None, help="report folder (default: OUT/NAME_report)")
+    p.add_argument("--no-validate", action="store_true",
+                   help="skip the nonlinear closed-loop validation")
+    _common(p)
+    p.set_defaults(func=run_design_cmd)
+
+    v = subparsers.add_parser(
+        "validate", help="run a design and its nonlinear validation without writing files",
+        description="Synthesise and validate DESIGN.toml on the nonlinear plant into a "
+                    "temporary folder; print the figures of merit; exit 1 when a check fails.")
+    v.add_argument("design", metavar="DESIGN.toml")
+    v.add_argument("--quiet", action="store_true", help="no progress messages")
+    v.set_defaults(func=run_validate_cmd)
+
+    r = subparsers.add_parser(
+        "report", help="rewrite a design's report from its gain file (NAME.json)",
+        description="Write summary.md and merits.json for an earlier design from the "
+                    "provenance stored in its gain file NAME.json.")
+    r.add_argument("gains", metavar="NAME.json")
+    r.add_argument("--out", required=True, help="report folder")
+    r.add_argument("--force", action="store_true", help="overwrite an existing folder")
+    r.set_defaults(func=run_report_cmd)
+
+
+def _common(p):
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+
+
+class _Progress:
+    """A tqdm bar over the job's steps (silent with --quiet or without tqdm)."""
+
+    def __init__(self, quiet: bool, total: int):
+        self.bar = None
+        if not quiet:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, file=sys.stderr, leave=False,
+                                bar_format="{desc} [{elapsed}] {bar:20} {n}/{total}")
+            except ImportError:  # pragma: no cover - tqdm is a dependency
+                self.bar = None
+
+    def step(self, text: str):
+        if self.bar is not None:
+            self.bar.set_description_str(text)
+            self.bar.refresh()
+
+    def done(self):
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _job(design, out_dir, force, validate, quiet):
+    import warnings
+
+    from ..cache import load_or_build
+    from ..designfile import load_design
+    from ..gains import run_design
+    from ..params import load_model
+
+    spec = load_design(design)
+    prog = _Progress(quiet, 2)
+    t0 = time.perf_counter()
+    try:
+        prog.step("model: build or load from cache")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = load_model(spec.model)
+        if not spec.umbilicals:
+            model = model.without_umbilicals()
+        if spec.stiffness is not None:
+            model = model.with_stiffness(spec.stiffness)
+        plant = load_or_build(model)
+        prog.done()
+        prog.step("synthesis, nonlinear validation, gain files")
+        rep = run_design(design, out_dir, force=force, validate=validate, plant=plant)
+        prog.done()
+    finally:
+        prog.close()
+    rep.times["model_cache"] = plant.info.get("cache_status", "")
+    rep.times["wall"] = time.perf_counter() - t0
+    return rep
+
+
+def _num(v):
+    return "—" if v is None else f"{v:.5g}"
+
+
+def _print_merits(merits: dict) -> None:
+    from ..report import failed_checks
+
+    print(f"design {merits['name']} ({merits['method']}): γ claimed "
+          f"{_num(merits.get('gamma_claimed'))}, closed-loop {merits.get('norm_type')}-norm "
+          f"achieved {_num(merits.get('norm'))}")
+    lin = merits["transmissibility_linear_db"]
+    print("transmissibility, linear (sampled) dB:  " + "  ".join(
+        f"{f:g} Hz: " + "/".join(f"{v:.0f}" for v in row)
+        for f, row in zip(lin["freqs_hz"], lin["discrete"], strict=True)))
+    req = merits.get("requirement")
+    if req:
+        print(f"ISS requirement: worst band margin {req['worst_margin_db']:.1f} dB "
+              f"({'met' if req['passed'] else 'MISSED'})")
+    for f in failed_checks(merits):
+        print(f"FAILED: {f}")
+
+
+def run_design_cmd(args) -> int:
+    from ..gains import GainFileExistsError
+    from ..report import ReportExistsError, failed_checks, write_report
+
+    out = Path(args.out) if args.out else None
+    try:
+        from ..designfile import load_design
+
+        spec = load_design(args.design)
+        out = out or spec.path.parent / "out"
+        report_dir = Path(args.report) if args.report else out / f"{spec.name}_report"
+        if report_dir.exists() and not args.force:
+            raise ReportExistsError(f"{report_dir} exists (use --force to overwrite)")
+        rep = _job(args.design, out, args.force, False if args.no_validate else None,
+                   args.quiet)
+        write_report(rep, report_dir, force=args.force)
+    except (GainFileExistsError, ReportExistsError) as exc:
+        error(str(exc))
+        return EXIT_BAD_INPUT
+    merits = rep.figures_of_merit()
+    _print_merits(merits)
+    for f in rep.files:
+        print(f"wrote {f}")
+    print(f"wrote {report_dir}/summary.md")
+    print(f"model {rep.times.get('model_cache')}; wall {rep.times['wall']:.1f} s")
+    return EXIT_FAILED if failed_checks(merits) else EXIT_OK
+
+
+def run_validate_cmd(args) -> int:
+    from ..report import failed_checks
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rep = _job(args.design, tmp, True, True, args.quiet)
+    merits = rep.figures_of_merit()
+    _print_merits(merits)
+    return EXIT_FAILED if failed_checks(merits) else EXIT_OK
+
+
+def run_report_cmd(args) -> int:
+    from ..report import ReportExistsError, _summary
+
+    path = Path(args.gains)
+    try:
+        prov = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        error(f"{path}: not a readable gain file ({exc})")
+        return EXIT_BAD_INPUT
+    prov = prov.get("provenance", prov)
+    merits = {"name": prov.get("design", path.stem), "method": prov.get("method"),
+              "gamma_claimed": prov.get("gamma_claimed"), "norm": prov.get("norm_achieved"),
+              "norm_type": prov.get("norm_type"), "margins": prov.get("margins", {}),
+              "transmissibility_linear_db": prov["transmissibility_linear_db"],
+              "validation": prov.get("validation"), "requirement": prov.get("requirement"),
+              "files": [str(path)]}
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        error(str(ReportExistsError(f"{out} exists (use --force to overwrite)")))
+        return EXIT_BAD_INPUT
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "merits.json").write_text(json.dumps(merits, indent=1))
+    (out / "summary.md").write_text(_summary(merits, []))
+    print(f"wrote {out}/summary.md")
+    return EXIT_OK

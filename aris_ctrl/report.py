@@ -1,0 +1,156 @@
+"""The design report folder: PNG plots and a Markdown summary with the figures of merit.
+
+Written whole or not at all: everything goes to a temporary folder beside the target,
+which replaces the target only when complete (and only with ``force`` if it exists).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report", "ReportExistsError", "failed_checks"]
+
+from .errors import ArisError
+
+
+class ReportExistsError(ArisError):
+    """The report folder exists and ``force`` was not given."""
+
+
+def _fmt(v, nd=1):
+    return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def _nonlinear(merits: dict):
+    """Nonlinear-loop transmissibility (dB), frequencies × axes, or None."""
+    nl = (merits.get("validation") or {}).get("nonlinear_db") or {}
+    v = nl.get("continuous")
+    return None if v is None else [[np.nan if x is None else x for x in row] for row in v]
+
+
+def failed_checks(merits: dict) -> list[str]:
+    """What the design's nonlinear validation and requirement check say failed."""
+    out = []
+    val = merits.get("validation") or {}
+    for key in ("dwell_margins", "broadband_margins"):
+        m = val.get(key) or {}
+        if m.get("rattle_margin", 1) < 0:
+            out.append(f"{key}: rattle space exceeded ({m['max_gap_ft']:.4g} ft > "
+                       f"{m['rattle_space_ft']:.4g} ft)")
+        if m.get("force_margin", 1) < 0:
+            out.append(f"{key}: coil force limit exceeded ({m['max_force_lbf']:.4g} lbf > "
+                       f"{m['force_limit_lbf']:.4g} lbf)")
+        if m.get("full_extension"):
+            out.append(f"{key}: a linkage reached full extension")
+    req = merits.get("requirement")
+    if req is not None and not req.get("passed", True):
+        out.append(f"ISS requirement missed (worst band margin {req['worst_margin_db']:.1f} dB)")
+    return out
+
+
+def _transmissibility_table(merits: dict) -> list[str]:
+    lin = merits["transmissibility_linear_db"]
+    freqs, axes = lin["freqs_hz"], lin["axes"]
+    nonlin = _nonlinear(merits)
+    lines = ["| axis | " + " | ".join(f"{f:g} Hz" for f in freqs) + " |",
+             "|---|" + "---:|" * len(freqs)]
+    for j, ax in enumerate(axes):
+        cells = []
+        for i in range(len(freqs)):
+            lv = lin["discrete"][i][j]
+            nv = None if nonlin is None else nonlin[i][j]
+            cells.append(f"{_fmt(lv)} / {_fmt(nv)}")
+        lines.append(f"| {ax} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _plot_transmissibility(merits: dict, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    lin = merits["transmissibility_linear_db"]
+    freqs = np.asarray(lin["freqs_hz"])
+    disc = np.asarray(lin["discrete"])
+    nonlin = _nonlinear(merits)
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True)
+    for j, (ax, name) in enumerate(zip(axes.ravel(), lin["axes"], strict=True)):
+        ax.semilogx(freqs, disc[:, j], "o-", label="linear (sampled controller)")
+        if nonlin is not None:
+            ax.semilogx(freqs, np.asarray(nonlin, float)[:, j], "s", mfc="none", ms=9,
+                        label="nonlinear loop (sine dwell)")
+        ax.set_title(name)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.axhline(-20, color="C3", ls=":", lw=1)
+        ax.axhline(-60, color="C3", ls=":", lw=1)
+        if j % 3 == 0:
+            ax.set_ylabel("transmissibility (dB)")
+        if j >= 3:
+            ax.set_xlabel("frequency (Hz)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{merits['name']}: stator → flotor acceleration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(report, out_dir, force: bool = False) -> Path:
+    """Write ``out_dir`` (PNG plots, ``summary.md``, ``merits.json``) for a
+    :class:`aris_ctrl.gains.DesignReport`."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not force:
+        raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
+    merits = report.figures_of_merit()
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}-"))
+    try:
+        _plot_transmissibility(merits, tmp / "transmissibility.png")
+        pngs = ["transmissibility.png"]
+        if report.requirement is not None:
+            from .requirements import plot_requirement
+
+            plot_requirement(report.requirement, tmp / "requirement.png")
+            pngs.append("requirement.png")
+        (tmp / "merits.json").write_text(json.dumps(merits, indent=1))
+        (tmp / "summary.md").write_text(_summary(merits, pngs))
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out_dir
+
+
+def _summary(m: dict, pngs: list[str]) -> str:
+    lines = [f"# Design report: {m['name']}", "",
+             f"Method **{m['method']}**; γ claimed {_fmt(m.get('gamma_claimed'), 4)}, "
+             f"closed-loop norm "
+             f"achieved {_fmt(m.get('norm'), 4)} ({m.get('norm_type', '')}).", ""]
+    mg = m.get("margins") or {}
+    if mg:
+        lines += ["## Stability margins", "", "| margin | value |", "|---|---:|"]
+        lines += [f"| {k} | {v:.4g} |" for k, v in mg.items() if isinstance(v, int | float)]
+        lines.append("")
+    lines += ["## Transmissibility (dB): linear / nonlinear", ""]
+    lines += _transmissibility_table(m)
+    lines.append("")
+    req = m.get("requirement")
+    if req:
+        lines += ["## ISS vibratory requirement (⅓-octave bands)", ""]
+        worst = req.get("worst_margin_db")
+        lines.append(f"Worst band margin: {_fmt(worst, 1)} dB; all bands met: "
+                     f"{req.get('passed')}.")
+        lines.append("")
+    val = m.get("validation") or {}
+    for key in ("dwell_margins", "broadband_margins"):
+        if val.get(key):
+            lines += [f"## Nonlinear validation: {key.replace('_', ' ')}", "", "```",
+                      json.dumps(val[key], indent=1), "```", ""]
+    lines += ["## Times (s)", "", "```", json.dumps(m.get("times_s", {}), indent=1), "```", ""]
+    lines += ["## Files", ""] + [f"- `{f}`" for f in m.get("files", [])] + [""]
+    lines += [f"![{p}]({p})" for p in pngs] + [""]
+    return "\n".join(lines)

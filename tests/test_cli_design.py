@@ -1,0 +1,60 @@
+"""The main job end to end (synthesis without the long nonlinear validation, which
+tests/test_validate.py covers): gain files and a report written, the second run uses the
+model cache, outputs are not overwritten without --force, bad design files exit 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from aris_ctrl.cli import main
+
+DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("design")
+    shutil.copytree(DESIGNS.parent / "models", tmp / "models")
+    (tmp / "designs").mkdir()
+    shutil.copy(DESIGNS / "lqr_default.toml", tmp / "designs" / "lqr_default.toml")
+    return tmp
+
+
+def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, capsys):
+    monkeypatch.setenv("ARIS_CTRL_CACHE", str(job / "cache"))
+    design = str(job / "designs" / "lqr_default.toml")
+    assert main(["design", design, "--no-validate", "--quiet"]) == 0
+    first = capsys.readouterr().out
+    assert "model miss" in first
+    out = job / "designs" / "out"
+    for ext in ("npz", "mat", "json"):
+        assert (out / f"lqr_default.{ext}").is_file()
+    report = out / "lqr_default_report"
+    assert {p.name for p in report.iterdir()} >= {"summary.md", "merits.json",
+                                                  "transmissibility.png"}
+    gains = json.loads((out / "lqr_default.json").read_text())
+    assert gains["dt"] == pytest.approx(1e-3) and len(gains["input_names"]) == 17
+    # an existing output is not overwritten without --force …
+    assert main(["design", design, "--no-validate", "--quiet"]) == 2
+    assert "exists" in capsys.readouterr().err
+    # … and with it the second run loads the model from the cache
+    assert main(["design", design, "--no-validate", "--quiet", "--force"]) == 0
+    assert "model hit" in capsys.readouterr().out
+    # (a corrupt cache entry is rebuilt, never used: tests/test_cache.py)
+    # the report can be rewritten from the gain file alone
+    assert main(["report", str(out / "lqr_default.json"), "--out", str(job / "rep")]) == 0
+    assert "lqr_default" in (job / "rep" / "summary.md").read_text()
+
+
+def test_bad_design_file_exits_2_naming_file_and_key(job, capsys):
+    bad = job / "designs" / "bad.toml"
+    text = (DESIGNS / "lqr_default.toml").read_text()
+    assert 'method = "lqg"' in text
+    bad.write_text(text.replace('method = "lqg"', 'method = "magic"'))
+    assert main(["design", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "method" in err
