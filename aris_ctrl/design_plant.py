@@ -316,7 +316,7 @@ class DesignPlant:
                 + list(self.measurement_names))
         ins = list(_STATOR) + list(_DIRECT) + list(self.command_names)
         return ct.interconnect([G, coil], inplist=ins, outlist=outs, inputs=ins,
-                               outputs=outs, name="aris_open_loop")
+                               outputs=outs, name="aris_open_loop", check_unused=False)
 
     def closed_loop(self, K_phys: ct.StateSpace) -> ct.StateSpace:
         """Physical closed loop (continuous or discrete controller): inputs ``as_x … td_z``,
@@ -336,14 +336,14 @@ class DesignPlant:
         K = ct.ss(K_phys.A, K_phys.B, K_phys.C, K_phys.D, inputs=list(self.measurement_names),
                   outputs=list(self.command_names), name="controller", dt=K_phys.dt)
         return ct.interconnect([G, K], inplist=ins, outlist=outs, inputs=ins, outputs=outs,
-                               name="aris_closed_loop")
+                               name="aris_closed_loop", check_unused=False)
 
     def transmissibility(self, K_phys: ct.StateSpace, freqs_hz) -> np.ndarray:
         """Per-axis transmissibility |T_ii(f)| (stator → flotor acceleration), shape
         (len(freqs), 6), linear prediction."""
         CL = self.closed_loop(K_phys)
         f = np.atleast_1d(np.asarray(freqs_hz, float))
-        H = CL.frequency_response(2 * np.pi * f).fresp  # (outputs, inputs, nf)
+        H = CL.frequency_response(2 * np.pi * f).frdata  # (outputs, inputs, nf)
         return np.abs(np.stack([H[i, i, :] for i in range(6)], axis=1))
 
     # ------------------------------------------------------------------ export

@@ -45,7 +45,8 @@ from .design_plant import DesignPlant
 from .errors import SynthesisError
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
-           "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins"]
+           "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins",
+           "check_well_posed"]
 
 
 @dataclass
@@ -127,6 +128,38 @@ def _blocks(P: ct.StateSpace, nmeas: int, ncon: int):
             P.D[nz:, :nw], P.D[nz:, nw:])
 
 
+def check_well_posed(dp: DesignPlant, method: str, need_regular: bool = True) -> None:
+    """Raise :class:`SynthesisError` when no stabilising controller can exist: a mode with
+    Re λ ≥ 0 that ``u`` cannot reach or ``y`` cannot see (PBH test), or — for the Riccati
+    methods — rank-deficient ``D12`` / ``D21`` (a singular problem).  slycot's sb10ad does
+    not return on some such plants."""
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(dp.P, dp.nmeas, dp.ncon)
+    n = A.shape[0]
+    scale = max(1.0, float(np.abs(A).max()))
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -1e-9 * scale:
+            continue
+        M = A - lam * np.eye(n)
+        if np.linalg.matrix_rank(np.hstack([M, B2]), tol=1e-9 * scale) < n:
+            raise SynthesisError(f"{method}: ill-posed: the mode λ = {lam:.4g} is not "
+                                 "stabilisable from the controls", method=method,
+                                 status="not stabilisable")
+        if np.linalg.matrix_rank(np.vstack([M, C2]), tol=1e-9 * scale) < n:
+            raise SynthesisError(f"{method}: ill-posed: the mode λ = {lam:.4g} is not "
+                                 "detectable from the measurements", method=method,
+                                 status="not detectable")
+    if need_regular:
+        if np.linalg.matrix_rank(D12) < D12.shape[1]:
+            raise SynthesisError(f"{method}: singular problem: D12 has rank "
+                                 f"{np.linalg.matrix_rank(D12)} < {D12.shape[1]} (put an "
+                                 "effort weight on every control)", method=method,
+                                 status="D12 rank")
+        if np.linalg.matrix_rank(D21) < D21.shape[0]:
+            raise SynthesisError(f"{method}: singular problem: D21 has rank "
+                                 f"{np.linalg.matrix_rank(D21)} < {D21.shape[0]} (give every "
+                                 "measurement a noise)", method=method, status="D21 rank")
+
+
 def _state_feedback_plant(dp: DesignPlant) -> ct.StateSpace:
     """``P`` with the measurement replaced by the full state (y = x)."""
     A, B1, B2, C1, _C2, D11, D12, _D21, _D22 = _blocks(dp.P, dp.nmeas, dp.ncon)
@@ -198,10 +231,16 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     H2-optimal output-feedback controller for ``P`` when ``D11 = 0``.
     """
     t0 = time.perf_counter()
+    check_well_posed(dp, "lqg")
     A, B1, B2, C1, C2, D11, D12, D21, D22, Q, R, N = _lq_weights(dp)
     try:
         K, S, _ = ct.lqr(A, B2, Q, R, N)
-        L, Pf, _ = ct.lqe(A, B1, C2, np.eye(B1.shape[1]), D21 @ D21.T, D21.T)
+        cross = B1 @ D21.T
+        if np.abs(cross).max() <= 1e-14 * max(1.0, np.abs(B1).max()):
+            L, Pf, _ = ct.lqe(A, B1, C2, np.eye(B1.shape[1]), D21 @ D21.T)
+        else:  # correlated process and measurement noise: the filter Riccati equation
+            Pf, _, G = ct.care(A.T, C2.T, B1 @ B1.T, D21 @ D21.T, cross)
+            L = G.T
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
     Ak = A - B2 @ K - L @ C2 + L @ D22 @ K
@@ -214,6 +253,7 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
 def h2(dp: DesignPlant) -> SynthesisResult:
     """H2-optimal output feedback by :func:`control.h2syn` (slycot sb10hd)."""
     t0 = time.perf_counter()
+    check_well_posed(dp, "h2")
     try:
         K = ct.h2syn(dp.P, dp.nmeas, dp.ncon)
     except Exception as exc:  # noqa: BLE001
@@ -243,6 +283,7 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
     from slycot import sb10ad
 
     t0 = time.perf_counter()
+    check_well_posed(dp, "hinf")
     P = dp.P
     g = gamma0 if gamma0 is not None else 100.0
     last = None
@@ -524,7 +565,7 @@ def stability_margins(dp: DesignPlant, K_phys: ct.StateSpace, freqs_hz=None) -> 
         np.asarray(freqs_hz)
     L = ct.ss(K_phys.A, K_phys.B, K_phys.C, K_phys.D, dt=K_phys.dt) * ct.ss(
         Gu.A, Gu.B, Gu.C, Gu.D, dt=Gu.dt)
-    Lf = L.frequency_response(2 * np.pi * f).fresp  # (n, n, nf); L = K G with u → −u feedback
+    Lf = L.frequency_response(2 * np.pi * f).frdata  # (n, n, nf); L = K G with u → −u feedback
     # the controller's sign convention: u = K y (positive feedback), so the return difference
     # is I − L
     smin = np.array([np.linalg.svd(np.eye(n) - Lf[:, :, k], compute_uv=False).min()

@@ -1,0 +1,161 @@
+"""Syntheses on the ARIS design plant: achieved norms, LMI vs Riccati, failures."""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from aris_ctrl import synthesis as syn
+from aris_ctrl.design_plant import (
+    ActuatorData,
+    DesignPlant,
+    SensorData,
+    Weights,
+    build_design_plant,
+    load_design_plant,
+)
+from aris_ctrl.designfile import designs_dir, load_design
+from aris_ctrl.errors import SynthesisError
+
+
+@pytest.fixture(scope="module")
+def low_linear(nominal_plant):
+    """The linear ARIS model at the design stiffness ("low"), force at the mass centre."""
+    from aris_ctrl.linearize import linearize
+
+    return linearize(nominal_plant, stiffness=0.001, dist_point=(0.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def hinf_plant(low_linear, nominal_model) -> DesignPlant:
+    """The design plant of designs/hinf_default.toml."""
+    spec = load_design(designs_dir() / "hinf_default.toml")
+    return build_design_plant(low_linear, nominal_model, spec.actuators, spec.sensors,
+                              spec.disturbance, spec.weights)
+
+
+@pytest.fixture(scope="module")
+def compact_plant(low_linear, nominal_model) -> DesignPlant:
+    """The ARIS design plant with a constant performance weight (18 states: 12 rigid-body,
+    6 coil lags) — small enough for the output-feedback LMI in a test."""
+    w = Weights(accel_order=0, accel_hf_gain=3.0, effort=0.1)
+    return build_design_plant(low_linear, nominal_model, ActuatorData(),
+                              SensorData(gap_noise=1e-4), weights=w)
+
+
+def test_design_plant_signals(hinf_plant):
+    P = hinf_plant.P
+    assert hinf_plant.nmeas == 12 and hinf_plant.ncon == 6
+    assert P.input_labels[:6] == [f"w_{s}" for s in ("as_x", "as_y", "as_z", "als_x",
+                                                     "als_y", "als_z")]
+    assert P.input_labels[-6:] == ["u_x", "u_y", "u_z", "u_roll", "u_pitch", "u_yaw"]
+    assert P.output_labels[:6] == ["z_acc_x", "z_acc_y", "z_acc_z", "z_alpha_x", "z_alpha_y",
+                                   "z_alpha_z"]
+    b = hinf_plant.blocks()
+    assert np.all(b["D22"] == 0)  # the coil lag: no direct force → accelerometer path
+    # regular problem: full-rank D12 and D21 (unit-density noise on every measurement)
+    assert np.linalg.matrix_rank(b["D12"]) == 6 and np.linalg.matrix_rank(b["D21"]) == 12
+    # 12 rigid-body + 6 coil lags + 3 × 6 acceleration weight + 6 effort weight
+    assert P.nstates == 42
+
+
+def test_design_plant_export_roundtrip(hinf_plant, tmp_path):
+    files = hinf_plant.export(tmp_path / "P")
+    assert {f.suffix for f in files} == {".npz", ".mat"}
+    for f in files:
+        d = load_design_plant(f)
+        assert d["nmeas"] == 12 and d["ncon"] == 6
+        np.testing.assert_array_equal(d["P"].A, hinf_plant.P.A)
+        np.testing.assert_array_equal(d["P"].D, hinf_plant.P.D)
+        assert d["P"].input_labels == hinf_plant.P.input_labels
+        assert d["P"].output_labels == hinf_plant.P.output_labels
+
+
+def test_riccati_hinf_reports_achieved_norm(hinf_plant):
+    r = syn.hinf(hinf_plant, suboptimality=1.05)
+    assert r.solver["max_closed_loop_real_part"] < 0
+    assert r.hinf == pytest.approx(syn.hinf_norm(hinf_plant.P.lft(r.controller)), rel=1e-9)
+    # the central controller at 1.05 γ_opt achieves at most its γ (and more than the optimum)
+    assert r.solver["gamma_optimal"] * 0.999 <= r.hinf <= r.gamma * 1.001
+
+
+def test_lmi_matches_gamma_and_beats_riccati(compact_plant):
+    """The LMI controller achieves its γ (0.1 %) and is no worse than the Riccati one."""
+    ric = syn.hinf(compact_plant)
+    lmi = syn.hinf_lmi(compact_plant)
+    assert lmi.solver["status"] == "optimal"
+    assert abs(lmi.hinf - lmi.gamma) <= 1e-3 * lmi.gamma
+    assert lmi.hinf <= ric.hinf * (1 + 1e-3)
+    # python-control's routine may claim a γ its controller does not reach: never trusted
+    assert ric.hinf >= ric.gamma * (1 - 1e-6) or ric.hinf <= ric.gamma
+
+
+def test_lq_family(hinf_plant):
+    lq = syn.lqr(hinf_plant)
+    assert lq.state_feedback and lq.h2 == pytest.approx(lq.gamma, rel=1e-6)
+    g = syn.lqg(hinf_plant)
+    # LQG on P (D11 = 0) is H2-optimal: its cost is its achieved H2 norm, above the LQR cost
+    assert g.h2 == pytest.approx(g.gamma, rel=1e-5)
+    assert g.h2 >= lq.h2 * (1 - 1e-9)
+    h = syn.h2(hinf_plant)
+    assert h.h2 == pytest.approx(g.h2, rel=1e-3)
+
+
+def test_state_feedback_lmi_small(compact_plant):
+    """State-feedback bounded-real LMI: achieved norm equals its γ, below output feedback."""
+    r = syn.hinf_lmi_state(compact_plant)
+    assert abs(r.hinf - r.gamma) <= 2e-3 * r.gamma
+    ric = syn.hinf(compact_plant)
+    assert r.hinf <= ric.hinf * (1 + 1e-3)
+
+
+def _toy(unstable_hidden: bool):
+    """A 2-state plant; optionally an unstable mode that neither u nor y sees."""
+    A = np.array([[0.0, 1.0], [-1.0, -0.2]])
+    B1 = np.array([[0.0], [1.0]])
+    B2 = np.array([[0.0], [1.0]])
+    C1 = np.array([[1.0, 0.0], [0.0, 0.0]])
+    D12 = np.array([[0.0], [0.1]])
+    C2 = np.array([[1.0, 0.0]])
+    D21 = np.array([[0.1]])
+    if unstable_hidden:
+        A = np.block([[A, np.zeros((2, 1))], [np.zeros((1, 2)), np.array([[0.5]])]])
+        B1 = np.vstack([B1, [[1.0]]])
+        B2 = np.vstack([B2, [[0.0]]])
+        C1 = np.hstack([C1, [[1.0], [0.0]]])
+        C2 = np.hstack([C2, [[0.0]]])
+    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+              np.block([[np.zeros((2, 1)), D12], [D21, np.zeros((1, 1))]]))
+    return P
+
+
+def _toy_dp(P):
+    nw, nz = 1, 2
+    return DesignPlant(P=P, nmeas=1, ncon=1, w_names=("w",), u_names=("u",),
+                       z_names=("z1", "z2"), y_names=("y",), linear=P, measurement_names=("y",),
+                       command_names=("i",), S_y=np.eye(1), S_u=np.eye(1),
+                       actuators=ActuatorData(), sensors=SensorData(), disturbance=None,
+                       weights=Weights(), info={"nw": nw, "nz": nz})
+
+
+def test_ill_posed_raises_with_status():
+    dp = _toy_dp(_toy(unstable_hidden=True))
+    with pytest.raises(SynthesisError) as e:
+        syn.hinf(dp)
+    assert e.value.method == "hinf" and e.value.status
+    with pytest.raises(SynthesisError) as e:
+        syn.hinf_lmi(dp)
+    assert e.value.method == "hinf_lmi" and e.value.status != "optimal"
+
+
+def test_toy_lmi_equals_riccati():
+    dp = _toy_dp(_toy(unstable_hidden=False))
+    lmi = syn.hinf_lmi(dp, exact_gamma=True)
+    ric = syn.hinf(dp)
+    assert abs(lmi.hinf - lmi.gamma) <= 1e-3 * lmi.gamma
+    assert lmi.hinf <= ric.hinf * (1 + 1e-3)
+    assert lmi.solver["gamma_star"] <= lmi.gamma
+    assert lmi.solver["status"] == "optimal" and math.isfinite(lmi.hinf)

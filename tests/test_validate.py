@@ -1,0 +1,94 @@
+"""Nonlinear closed loop (CasADi), transmissibility vs the linear prediction, gain files."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aris_ctrl import synthesis as syn
+from aris_ctrl.design_plant import build_design_plant
+from aris_ctrl.designfile import designs_dir, load_design
+from aris_ctrl.gains import GainFileExistsError, read_gain_file, write_gain_files
+from aris_ctrl.validate import closed_loop_matrices, simulate_closed_loop, sine_dwell
+
+K_LOW = 0.001
+
+
+@pytest.fixture(scope="module")
+def design(nominal_plant, nominal_model):
+    from aris_ctrl.linearize import linearize
+
+    spec = load_design(designs_dir() / "hinf_default.toml")
+    G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
+    dp = build_design_plant(G, nominal_model, spec.actuators, spec.sensors, spec.disturbance,
+                            spec.weights)
+    res = syn.hinf(dp, **spec.synthesis)
+    Kc = dp.to_physical(res.controller)
+    Kd = syn.discretize(Kc, spec.sample_time)
+    return spec, dp, Kc, Kd
+
+
+def test_linear_loop_matches_design_plant(design):
+    """The validation's own linear loop (state order [x, x_K, f]) gives the design plant's
+    closed-loop transmissibility."""
+    _, dp, Kc, _ = design
+    A, B, C, D = closed_loop_matrices(dp, Kc)
+    assert np.max(np.linalg.eigvals(A).real) < 0
+    for f in (0.1, 10.0):
+        s = 2j * math.pi * f
+        H = C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
+        np.testing.assert_allclose(np.abs(np.diag(H)), dp.transmissibility(Kc, [f])[0],
+                                   rtol=1e-6)
+
+
+def test_rest_stays_at_rest(nominal_plant, design):
+    _, dp, Kc, _ = design
+    t = np.linspace(0, 1.0, 11)
+    run = simulate_closed_loop(nominal_plant, dp, Kc, t, np.zeros((11, 6)), k=K_LOW)
+    assert np.abs(run.z).max() < 1e-12 and run.min_transmission > 0.9
+
+
+@pytest.mark.parametrize("axis", [0, 3])
+def test_nonlinear_dwell_matches_linear_at_1hz(nominal_plant, design, axis):
+    """Continuous loop, 1 Hz dwell: the nonlinear transmissibility is the linear one
+    within 0.5 dB (the dwell's relative motion is small)."""
+    _, dp, Kc, _ = design
+    T, run = sine_dwell(nominal_plant, dp, Kc, 1.0, axis, periods=2.0, k=K_LOW)
+    lin = dp.transmissibility(Kc, [1.0])[0, axis]
+    assert abs(20 * np.log10(abs(T)) - 20 * np.log10(lin)) < 0.5
+    assert 20 * np.log10(abs(T)) < -50
+    assert run.min_transmission > 0.9 and np.abs(run.forces).max() < 2.0
+
+
+def test_sampled_loop_runs_without_python_per_step(nominal_plant, design):
+    """Zero-order-hold loop (one mapaccum over the samples), 10 Hz dwell on x: isolates
+    like the linear sampled prediction (within 3 dB)."""
+    _, dp, Kc, Kd = design
+    T, run = sine_dwell(nominal_plant, dp, Kd, 10.0, 0, periods=4.0, k=K_LOW, Kc=Kc)
+    assert run.sampled and len(run.t) == 401
+    lin = 20 * np.log10(dp.transmissibility(Kd, [10.0])[0, 0])
+    assert abs(20 * np.log10(abs(T)) - lin) < 3.0
+
+
+def test_gain_files(design, tmp_path):
+    _, dp, _, Kd = design
+    import control as ct
+
+    K = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
+              outputs=list(dp.command_names))
+    files = write_gain_files(tmp_path, "g", K, {"gamma": 1.5, "x": np.float64(2.0)})
+    assert [f.suffix for f in files] == [".npz", ".mat", ".json"]
+    for f in (files[0], files[2]):
+        K2, prov = read_gain_file(f)
+        np.testing.assert_array_equal(K2.A, K.A)
+        assert K2.dt == pytest.approx(1e-3) and prov["gamma"] == 1.5
+        assert K2.input_labels == list(dp.measurement_names)
+    before = files[0].read_bytes()
+    with pytest.raises(GainFileExistsError):
+        write_gain_files(tmp_path, "g", K, {"gamma": 9.0})
+    assert files[0].read_bytes() == before
+    write_gain_files(tmp_path, "g", K, {"gamma": 9.0}, force=True)
+    assert read_gain_file(files[2])[1]["gamma"] == 9.0
+    assert not list(tmp_path.glob("*.tmp"))
