@@ -4,9 +4,10 @@ Two jobs:
 
 * :func:`compile_function` turns any ``casadi.Function`` into a compiled one: CasADi
   generates C (``casadi.CodeGenerator``), the system C compiler builds a shared library
-  (``-O2 -fPIC -shared``), and ``casadi.external`` loads it.  Libraries are cached on disk,
-  keyed by the SHA-256 of the function's serialization (plus the CasADi version, the
-  compiler and its flags), so a model variant is compiled once per machine.  Without a C
+  (``-O2 -fPIC -shared``), and ``casadi.external`` loads it.  Libraries are cached on disk
+  (:func:`default_cache_dir`, beside the model cache of :mod:`aris_ctrl.cache`), keyed by
+  the SHA-256 of the function's serialization (plus the CasADi version, the compiler and
+  its flags), so a model variant is compiled once per machine.  Without a C
   compiler — or when compiling fails, or ``ARIS_CTRL_COMPILE=0`` — the interpreted function
   is returned with a warning: results are the same, only slower.
 * :func:`export_controller_c` writes a discrete-time controller ``x⁺ = A x + B y,
@@ -33,6 +34,7 @@ minutes of ``gcc -O2``, against ~40 s for the right-hand side alone.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -49,6 +51,7 @@ import numpy as np
 __all__ = [
     "CompileWarning",
     "build_info",
+    "cflags",
     "compile_function",
     "compiled_linearization",
     "compiled_plant",
@@ -59,8 +62,18 @@ __all__ = [
     "library_path",
 ]
 
-#: Compiler flags (the system compiler, position-independent shared library).
+#: Default compiler flags (the system compiler, position-independent shared library);
+#: ``$ARIS_CTRL_CFLAGS`` (space-separated) replaces them, e.g. ``"-O3 -march=native -fPIC
+#: -shared"`` (~30 % faster code here, built for this CPU only).
 CFLAGS = ("-O2", "-fPIC", "-shared")
+
+
+def cflags(flags=None) -> tuple:
+    """``flags``, else ``$ARIS_CTRL_CFLAGS``, else :data:`CFLAGS`."""
+    if flags is not None:
+        return tuple(flags)
+    env = os.environ.get("ARIS_CTRL_CFLAGS", "").split()
+    return tuple(env) if env else CFLAGS
 #: ``jacobian="auto"`` generates the Jacobian into the library up to this many instructions.
 JACOBIAN_AUTO_LIMIT = 20_000
 
@@ -71,13 +84,10 @@ class CompileWarning(UserWarning):
 
 # --------------------------------------------------------------------------- environment
 def default_cache_dir() -> Path:
-    """Where compiled libraries live: ``$ARIS_CTRL_CACHE/codegen`` if set, else
-    ``$XDG_CACHE_HOME/aris-ctrl/codegen`` (``~/.cache/aris-ctrl/codegen``)."""
-    root = os.environ.get("ARIS_CTRL_CACHE")
-    if root:
-        return Path(root).expanduser() / "codegen"
-    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(xdg).expanduser() / "aris-ctrl" / "codegen"
+    """Where compiled libraries live: ``codegen/`` in the model cache folder
+    (:func:`aris_ctrl.cache.cache_dir`: ``$ARIS_CTRL_CACHE`` or ``~/.cache/aris-ctrl``)."""
+    return Path(os.environ.get("ARIS_CTRL_CACHE", Path.home() / ".cache" / "aris-ctrl")
+                ).expanduser() / "codegen"
 
 
 def compiler() -> str | None:
@@ -95,6 +105,7 @@ def compiler() -> str | None:
     return None
 
 
+@functools.lru_cache(maxsize=8)
 def _compiler_id(cc: str) -> str:
     try:
         out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
@@ -106,28 +117,46 @@ def _compiler_id(cc: str) -> str:
 def _key(f: ca.Function, cc: str, flags, jacobian: bool) -> str:
     h = hashlib.sha256()
     h.update(f.serialize().encode())
-    for part in (ca.__version__, _compiler_id(cc), " ".join(flags), str(jacobian)):
+    parts = [ca.__version__, _compiler_id(cc), " ".join(flags), str(jacobian)]
+    if any("native" in fl for fl in flags):  # code for this CPU only: key on the CPU too
+        parts.append(_cpu_id())
+    for part in parts:
         h.update(b"\0" + part.encode())
     return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _cpu_id() -> str:
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("model name", "flags")):
+                return platform.machine() + line
+    except OSError:
+        pass
+    return platform.machine() + platform.processor()
 
 
 def _want_jacobian(f: ca.Function, jacobian) -> bool:
     if jacobian == "auto":
         try:
-            return f.jacobian().n_instructions() <= JACOBIAN_AUTO_LIMIT
+            # a Jacobian is never smaller than its function: skip building it for big ones
+            return (f.n_instructions() <= JACOBIAN_AUTO_LIMIT
+                    and f.jacobian().n_instructions() <= JACOBIAN_AUTO_LIMIT)
         except (RuntimeError, NotImplementedError):
             return False
     return bool(jacobian)
 
 
-def library_path(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=CFLAGS) -> Path | None:
+def library_path(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=None) -> Path | None:
     """The shared library that :func:`compile_function` uses for ``f`` (None without a
     compiler); it exists once ``f`` has been compiled."""
     cc = compiler()
     if cc is None:
         return None
     jac = _want_jacobian(f, jacobian)
-    key = _key(f, cc, tuple(flags), jac)
+    key = _key(f, cc, cflags(flags), jac)
     return Path(cache_dir or default_cache_dir()) / f"{_c_name(f.name())}_{key[:20]}.so"
 
 
@@ -136,7 +165,7 @@ def _c_name(name: str) -> str:
 
 
 # --------------------------------------------------------------------------- compile
-def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=CFLAGS,
+def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=None,
                      verbose: bool = False) -> ca.Function:
     """A compiled version of ``f`` (same name, inputs, outputs and results to round-off).
 
@@ -150,8 +179,9 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=C
     jacobian : bool or "auto"
         Generate ``f.jacobian()`` into the same library (exact derivatives).  Without it
         derivative requests are answered by finite differences (see the module docstring).
-    flags : sequence of str
-        Compiler flags.
+    flags : sequence of str, optional
+        Compiler flags (default :func:`cflags`: ``$ARIS_CTRL_CFLAGS`` or ``-O2 -fPIC
+        -shared``).
     verbose : bool
         Print the compile command and its time.
 
@@ -168,7 +198,7 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=C
         warnings.warn(f"no C compiler (or ARIS_CTRL_COMPILE=0): using the interpreted "
                       f"{f.name()!r}", CompileWarning, stacklevel=2)
         return f
-    flags = tuple(flags)
+    flags = cflags(flags)
     jac = _want_jacobian(f, jacobian)
     cache = Path(cache_dir or default_cache_dir())
     name = f.name()
@@ -225,7 +255,7 @@ def _n_instructions(f: ca.Function) -> int | None:
         return None
 
 
-def build_info(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=CFLAGS) -> dict | None:
+def build_info(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=None) -> dict | None:
     """What the build of ``f``'s library recorded (instructions, C size, compile time), or
     None when it has not been built."""
     lib = library_path(f, cache_dir, jacobian=jacobian, flags=flags)
@@ -241,7 +271,7 @@ def _plant_cache(plant) -> dict:
 
 
 def guarded_rhs(plant, cache_dir=None, *, compile: bool = True,
-                flags=CFLAGS) -> ca.Function:
+                flags=None) -> ca.Function:
     """The simulator's ODE right-hand side as one (compiled) function.
 
     ``(x[12], w[n+12], p[12n+4], tau_floor) → ẋ[12]``: the plant's ``rhs`` with ``p`` packed
@@ -271,7 +301,7 @@ def guarded_rhs(plant, cache_dir=None, *, compile: bool = True,
     f = cache["guarded_rhs_sx"]
     if not compile:
         return f
-    key = ("guarded_rhs", str(cache_dir), tuple(flags))
+    key = ("guarded_rhs", str(cache_dir), cflags(flags))
     if key not in cache:
         fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
         if fc is f and compiler() is None:
@@ -280,27 +310,49 @@ def guarded_rhs(plant, cache_dir=None, *, compile: bool = True,
     return cache[key]
 
 
-def compiled_plant(plant, cache_dir=None, *, flags=CFLAGS):
-    """A copy of ``plant`` whose ``rhs`` and ``inverse`` are compiled (drop-in for
-    :func:`aris_ctrl.simulate.simulate` and anything else that calls them, inside CasADi
-    graphs or from Python); the interpreted plant when there is no compiler.
+def compiled_plant(plant, cache_dir=None, *, flags=None,
+                   functions=("rhs", "inverse", "outputs")):
+    """A copy of ``plant`` whose ``rhs``, ``inverse`` and ``outputs`` are compiled: a drop-in
+    for :func:`aris_ctrl.simulate.simulate`, the closed-loop validation and anything else
+    that calls them (inside CasADi graphs or from Python).
 
-    The copy has its own ``info`` (integrators built for it are not shared with the
-    interpreted plant).
+    The copy is made once per plant (kept in ``plant.info``; calling this again returns the
+    same copy, so integrators cached in *its* ``info`` are reused) and has its own ``info``
+    (integrators built for the interpreted plant are not shared).  Without a C compiler the
+    plant itself is returned (with a :class:`CompileWarning`).
+
+    Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
+    for CVODES' Adams/functional iteration (which evaluates none) and for a Newton
+    iteration's Jacobian, not for an exact linearization (use
+    :func:`aris_ctrl.linearize.linearize` on the interpreted plant, or
+    :func:`compiled_linearization`).
     """
     import dataclasses
 
-    rhs = compile_function(plant.rhs, cache_dir, jacobian=False, flags=flags)
-    inverse = compile_function(plant.inverse, cache_dir, jacobian=False, flags=flags)
-    if rhs is plant.rhs and inverse is plant.inverse:
+    if plant.info.get("compiled"):
         return plant
+    cache = _plant_cache(plant)
+    key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
+    if key in cache:
+        return cache[key]
+    new = {}
+    for name in functions:
+        f = getattr(plant, name)
+        fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
+        if fc is f:
+            if compiler() is None:
+                return plant  # no compiler: the interpreted plant, asked again next time
+            continue  # this one failed to build (warned): keep it interpreted
+        new[name] = fc
     info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
-    return dataclasses.replace(plant, rhs=rhs, inverse=inverse, info={**info,
-                                                                      "compiled": True})
+    info["compiled"] = tuple(new)
+    copy = dataclasses.replace(plant, **new, info=info)
+    cache[key] = copy
+    return copy
 
 
 def compiled_linearization(plant, all_angles: bool = False, cache_dir=None,
-                           flags=CFLAGS) -> ca.Function:
+                           flags=None) -> ca.Function:
     """The linearization ``(x, w, p) → (A, B, C, D, ẋ)`` of
     :mod:`aris_ctrl.linearize`, compiled (its own derivatives are not generated).
 
@@ -309,7 +361,7 @@ def compiled_linearization(plant, all_angles: bool = False, cache_dir=None,
     from .linearize import _jacobian_function
 
     cache = _plant_cache(plant)
-    key = ("linearization", bool(all_angles), str(cache_dir), tuple(flags))
+    key = ("linearization", bool(all_angles), str(cache_dir), cflags(flags))
     if key not in cache:
         cache[key] = compile_function(_jacobian_function(plant, all_angles), cache_dir,
                                       jacobian=False, flags=flags)

@@ -51,10 +51,10 @@ TOL = 1e-9
 
 
 def default_out() -> Path:
-    root = os.environ.get("ARIS_CTRL_CACHE")
-    base = Path(root).expanduser() if root else Path(
-        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "aris-ctrl"
-    return base / "benchmarks" / "compare_sympy.json"
+    """``benchmarks/compare_sympy.json`` in the model cache folder (``$ARIS_CTRL_CACHE`` or
+    ``~/.cache/aris-ctrl``, as :func:`aris_ctrl.cache.cache_dir`)."""
+    root = Path(os.environ.get("ARIS_CTRL_CACHE", Path.home() / ".cache" / "aris-ctrl"))
+    return root.expanduser() / "benchmarks" / "compare_sympy.json"
 
 
 def _rss_mb() -> float:
@@ -75,7 +75,7 @@ def _model(n: int, path=None):
 
 
 # --------------------------------------------------------------------------- children
-def child_sympy(n: int, points: int, seed: int) -> None:
+def child_sympy(n: int, points: int, seed: int, lambdify: bool = False) -> None:
     sys.path.insert(0, str(ROOT))
     import sympy  # noqa: F401  (imported before the baseline is taken)
 
@@ -92,6 +92,16 @@ def child_sympy(n: int, points: int, seed: int) -> None:
         return
     res = agreement(sm_model, model, points, seed)
     _emit(stage="agreement", n=n, **res)
+    if lambdify:
+        # what a SymPy user does next to simulate: numeric code for M and f
+        import sympy as sm
+
+        t0 = time.perf_counter()
+        args = [sm_model.q, sm_model.u, sm_model.param_symbols()]
+        sm.lambdify(args, [sm_model.kane.mass_matrix, sm_model.kane.forcing], "numpy",
+                    cse=True)
+        _emit(stage="lambdified", n=n, seconds=time.perf_counter() - t0,
+              peak_rss_mb=_rss_mb())
 
 
 def agreement(sm_model, model, points: int = 3, seed: int = 0) -> dict:
@@ -130,21 +140,42 @@ def agreement(sm_model, model, points: int = 3, seed: int = 0) -> dict:
 
 
 def child_aris(n: int, repeat: int) -> None:
-    import casadi  # noqa: F401
+    import casadi as ca
 
+    from aris_ctrl import kane
     from aris_ctrl.plant import build_plant
 
     model = _model(n)
     base = _rss_mb()
-    runs = []
-    for _ in range(repeat):
+    # where the build's time goes: Kane's equations (the part SymPy's figure measures) and
+    # the construction of the CasADi Functions (sorting, CSE of the right-hand side)
+    spent = {"kane": 0.0, "functions": 0.0}
+
+    def timed(fn, key):
+        def wrapper(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return wrapper
+
+    kane.KaneSystem.equations = timed(kane.KaneSystem.equations, "kane")
+    ca.Function.__init__ = timed(ca.Function.__init__, "functions")
+    runs, parts = [], []
+    peak = None
+    for _ in range(max(1, repeat)):
+        spent.update(kane=0.0, functions=0.0)
         t0 = time.perf_counter()
         build_plant(model)
         runs.append(time.perf_counter() - t0)
-        if len(runs) == 1:
+        parts.append(dict(spent))
+        if peak is None:
             peak = _rss_mb()
-    runs_sorted = sorted(runs)
-    _emit(stage="built", n=n, seconds=runs_sorted[len(runs) // 2], runs=runs,
+    order = sorted(range(len(runs)), key=runs.__getitem__)
+    mid = order[len(runs) // 2]
+    _emit(stage="built", n=n, seconds=runs[mid], runs=runs,
+          kane_equations_s=parts[mid]["kane"], functions_s=parts[mid]["functions"],
           peak_rss_mb=peak, baseline_rss_mb=base)
 
 
@@ -159,9 +190,11 @@ def _vm_hwm_mb(pid: int) -> float | None:
     return None
 
 
-def _run_child(args: list[str], stage_caps: dict) -> dict:
-    """Run a child; collect its JSON lines, each stage within its own time cap (s)."""
-    proc = subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE,
+def _run_child(args: list[str], stage_caps: dict, script=None) -> dict:
+    """Run ``script`` (this file by default) as a child; collect its JSON lines, each stage
+    within its own time cap (s); a stage past its cap is killed and reported unfinished."""
+    proc = subprocess.Popen([sys.executable, str(script or __file__), *args],
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             cwd=ROOT)
     lines: queue.Queue = queue.Queue()
@@ -211,7 +244,8 @@ def _run_child(args: list[str], stage_caps: dict) -> dict:
 
 
 def run(sizes=SIZES, cap: float = 600.0, points: int = 3, repeat: int = 5,
-        out_path: Path | None = None, seed: int = 0, verbose: bool = True) -> dict:
+        out_path: Path | None = None, seed: int = 0, verbose: bool = True,
+        lambdify_sizes=(1, 2)) -> dict:
     results = {"machine": machine_line(), "cap_s": cap, "tolerance": TOL, "sizes": {}}
     out_path = Path(out_path or default_out())
     for n in sizes:
@@ -222,10 +256,13 @@ def run(sizes=SIZES, cap: float = 600.0, points: int = 3, repeat: int = 5,
                                  {"built": max(cap, 300.0)}).get("built")
         if verbose:
             print(f"[{n} actuator(s)] sympy (cap {cap:.0f} s) ...", flush=True)
+        lam = n in lambdify_sizes
+        caps = {"derived": cap, "agreement": cap, **({"lambdified": cap} if lam else {})}
         got = _run_child(["--child", "sympy", str(n), "--points", str(points), "--seed",
-                          str(seed)], {"derived": cap, "agreement": cap})
+                          str(seed)] + (["--lambdify"] if lam else []), caps)
         rec["sympy"] = got.get("derived")
         rec["agreement"] = got.get("agreement")
+        rec["lambdify"] = got.get("lambdified")
         results["sizes"][str(n)] = rec
         out_path.parent.mkdir(parents=True, exist_ok=True)
         tmp = out_path.with_name(out_path.name + ".tmp")
@@ -273,22 +310,28 @@ def _fmt_s(v) -> str:
 
 
 def table(results: dict) -> str:
-    """Markdown table of the comparison."""
-    rows = ["| actuators | coordinates | aris-ctrl build | aris-ctrl peak RSS | SymPy derivation "
-            "| SymPy peak RSS | SymPy / aris-ctrl | agreement (M, f, u̇_s; max rel. error) |",
+    """Markdown tables of the comparison."""
+    rows = ["| actuators | coordinates | aris-ctrl build (Kane's equations) | aris-ctrl peak RSS "
+            "| SymPy derivation | SymPy peak RSS | SymPy / aris-ctrl build "
+            "(/ Kane's equations) | agreement: M, f, u̇_s (max rel. error) |",
             "|---:|---:|---:|---:|---:|---:|---:|---|"]
     cap = results.get("cap_s", 600)
+    lam_rows = []
     for n, rec in results["sizes"].items():
         a, s, g = rec.get("aris") or {}, rec.get("sympy") or {}, rec.get("agreement")
-        a_t = a.get("seconds")
+        a_t, a_k = a.get("seconds"), a.get("kane_equations_s")
         a_m = a.get("peak_rss_mb")
         if s.get("finished", True) and "seconds" in s:
             s_t = _fmt_s(s["seconds"])
             ratio = f"{s['seconds'] / a_t:.0f}×" if a_t else "—"
+            if a_k:
+                ratio += f" ({s['seconds'] / a_k:.0f}×)"
         else:
             s_t = (f"not finished in {cap / 60:.0f} min" if cap >= 60 else
                    f"not finished in {cap:.0f} s")
             ratio = f"> {cap / a_t:.0f}×" if a_t else "—"
+            if a_k:
+                ratio += f" (> {cap / a_k:.0f}×)"
         s_m = s.get("peak_rss_mb")
         s_m = "—" if s_m is None else (f"{s_m:.0f} MB" + ("" if s.get("finished", True)
                                                           else " (at the cap)"))
@@ -299,10 +342,22 @@ def table(results: dict) -> str:
             agr = "check not finished"
         else:
             agr = "—"
-        rows.append(f"| {n} | {rec['n_q']} | {_fmt_s(a_t)} | "
+        build = _fmt_s(a_t) + (f" ({_fmt_s(a_k)})" if a_k else "")
+        rows.append(f"| {n} | {rec['n_q']} | {build} | "
                     f"{'—' if a_m is None else f'{a_m:.0f} MB'} | {s_t} | {s_m} | {ratio} | "
                     f"{agr} |")
-    return "\n".join(rows)
+        lam = rec.get("lambdify")
+        if lam is not None:
+            lt = (_fmt_s(lam["seconds"]) if lam.get("finished", True) and "seconds" in lam
+                  else f"not finished in {cap / 60:.0f} min")
+            lam_rows.append(f"| {n} | {lt} | {_fmt_s(a_t)} |")
+    out = "\n".join(rows)
+    if lam_rows:
+        out += ("\n\nTo numeric code (SymPy: `lambdify(..., cse=True)` of M and f, after the "
+                "derivation; aris-ctrl's build already ends in CasADi Functions):\n\n"
+                "| actuators | SymPy lambdify | aris-ctrl build |\n|---:|---:|---:|\n"
+                + "\n".join(lam_rows))
+    return out
 
 
 def main(argv=None) -> int:
@@ -313,16 +368,20 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="aris-ctrl builds (median)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--lambdify-sizes", type=int, nargs="*", default=[1, 2],
+                    help="sizes at which to also time SymPy's lambdify (cse) of M and f")
+    ap.add_argument("--lambdify", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--child", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
         kind, n = a.child[0], int(a.child[1])
         if kind == "sympy":
-            child_sympy(n, a.points, a.seed)
+            child_sympy(n, a.points, a.seed, a.lambdify)
         else:
             child_aris(n, a.repeat)
         return 0
-    res = run(a.sizes, a.cap, a.points, a.repeat, a.out, a.seed)
+    res = run(a.sizes, a.cap, a.points, a.repeat, a.out, a.seed,
+              lambdify_sizes=tuple(a.lambdify_sizes))
     print(f"\nwritten {a.out or default_out()}")
     bad = [n for n, r in res["sizes"].items()
            if r.get("agreement") and r["agreement"].get("agrees") is False]

@@ -94,14 +94,18 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
     from aris_ctrl.simulate import Signal, simulate
 
     cp = codegen.compiled_plant(single_plant, cache_dir)
-    assert cp is not single_plant and cp.rhs.class_name() == "External"
+    assert cp is not single_plant
+    assert all(getattr(cp, n).class_name() == "External" for n in ("rhs", "inverse", "outputs"))
+    assert codegen.compiled_plant(single_plant, cache_dir) is cp  # one copy per plant
+    assert codegen.compiled_plant(cp, cache_dir) is cp
     grid = np.linspace(0.0, 1.0, 21)
     inputs = {"fd_x": Signal.constant(1.0), "f_act1": Signal.sine(0.5, 3.0)}
     a = simulate(single_plant, grid, inputs)
     b = simulate(cp, grid, inputs)
     assert len(a.t) == len(b.t) == len(grid) and np.abs(a.x).max() > 1e-4
-    assert np.abs(a.x - b.x).max() <= 1e-12
-    assert np.abs(a.q - b.q).max() <= 1e-12
+    for name in ("x", "q", "energy", "closure", "transmission"):
+        va, vb = getattr(a, name), getattr(b, name)
+        assert np.abs(va - vb).max() <= 1e-12 * max(1.0, np.abs(va).max()), name
 
 
 def test_cache_reuses_the_library(single_plant, cache_dir):
@@ -117,6 +121,20 @@ def test_cache_reuses_the_library(single_plant, cache_dir):
     x = ca.SX.sym("x", 2)
     g = ca.Function("aris_sim_rhs_1", [x], [ca.sin(x)])
     assert codegen.library_path(g, cache_dir, jacobian=False) != lib
+
+
+def test_flags_from_the_environment(monkeypatch, cache_dir):
+    x = ca.SX.sym("x")
+    f = ca.Function("flag_probe", [x], [x * x])
+    monkeypatch.delenv("ARIS_CTRL_CFLAGS", raising=False)
+    default = codegen.library_path(f, cache_dir)
+    assert codegen.cflags() == codegen.CFLAGS
+    monkeypatch.setenv("ARIS_CTRL_CFLAGS", "-O1 -fPIC -shared")
+    assert codegen.cflags() == ("-O1", "-fPIC", "-shared")
+    assert codegen.library_path(f, cache_dir) != default  # a library per set of flags
+    fc = codegen.compile_function(f, cache_dir)
+    assert codegen.build_info(f, cache_dir)["command"][1:] == ["-O1", "-fPIC", "-shared"]
+    assert float(fc(3.0)) == 9.0
 
 
 def test_exact_jacobian_in_the_same_library(cache_dir):

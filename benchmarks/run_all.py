@@ -1,0 +1,838 @@
+"""Write ``benchmarks/RESULTS.md``: the toolbox's performance on this machine.
+
+Measured (each the median of ``--repeat`` runs unless said otherwise):
+
+* build — :func:`aris_ctrl.plant.build_plant` for the nominal 48-coordinate model, with
+  the SymPy ratio from ``benchmarks/compare_sympy.py`` (read from its JSON; run it first,
+  in the background — it takes up to 40 min — or pass ``--run-sympy``);
+* one right-hand-side evaluation, interpreted (CasADi SX virtual machine) and compiled
+  (:mod:`aris_ctrl.codegen`), per evaluation inside CasADi (a batch of states through
+  ``Function.map``, no Python in between) and per call from Python;
+* the figure-2 scenario (low stiffness, 1 lbf constant along F1 at (0.5, 0.5, 0.5) ft,
+  10-s grid at 0.01 s — the run stops where a linkage reaches full extension, ≈ 4.4 s)
+  and figure 1's sine input, wall time and real-time factor, interpreted and compiled;
+* 100 s of closed-loop validation (when ``aris_ctrl.validate`` exists);
+* linearization at home (first call, which builds the symbolic Jacobian, and warm);
+* LMI vs Riccati synthesis (when ``aris_ctrl.synthesis`` exists).
+
+Where a target is missed the report says what bounds it (counts of operations, integrator
+statistics, a profile).  Run: ``python benchmarks/run_all.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import importlib
+import importlib.util
+import inspect
+import io
+import json
+import os
+import pstats
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from benchmarks import compare_sympy  # noqa: E402
+
+TARGETS = {
+    "build_s": 5.0,          # 48-coordinate build
+    "sympy_ratio": 100.0,    # ≥ 100× faster than SymPy
+    "eval_compiled_s": 20e-6,
+    "sim10_s": 20e-3,        # 10 s simulated
+    "closed_loop100_s": 2.0,
+}
+NA = "not yet available"
+
+
+def _median_time(fn, repeat: int) -> tuple[float, list]:
+    runs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs), runs
+
+
+def fmt_t(s) -> str:
+    if s is None:
+        return "—"
+    if s >= 1.0:
+        return f"{s:.3g} s"
+    if s >= 1e-3:
+        return f"{s * 1e3:.3g} ms"
+    return f"{s * 1e6:.3g} µs"
+
+
+#: Linkages of the nominal model to use (8; fewer only for a quick trial of this script).
+N_ACT = 8
+
+
+def _load(variant=None, umbilicals=True):
+    import dataclasses
+
+    from aris_ctrl.params import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = load_model(variant=variant)
+    m = dataclasses.replace(m, linkages=m.linkages[:N_ACT])
+    return m if umbilicals else m.without_umbilicals()
+
+
+# --------------------------------------------------------------------------- sections
+def bench_build(repeat: int) -> dict:
+    """``build_plant`` of the nominal model in a fresh process (as compare_sympy.py's
+    aris-ctrl child: median build, the share of Kane's equations, peak RSS)."""
+    rec = compare_sympy._run_child(["--child", "aris", str(N_ACT), "--repeat", str(repeat)],
+                                   {"built": 600.0}).get("built") or {}
+    model = _load()
+    return {"build_s": rec.get("seconds"), "runs": rec.get("runs", []),
+            "kane_equations_s": rec.get("kane_equations_s"),
+            "functions_s": rec.get("functions_s"), "peak_rss_mb": rec.get("peak_rss_mb"),
+            "n_q": 6 * model.n_actuators, "n_bodies": model.n_bodies}
+
+
+def bench_eval(plant, repeat: int, cache_dir) -> dict:
+    """Per-evaluation cost of the right-hand side, interpreted and compiled."""
+    from aris_ctrl import codegen
+
+    n = 1000
+    rng = np.random.default_rng(0)
+    X = np.vstack([rng.uniform(-0.02, 0.02, (6, n)), rng.uniform(-0.05, 0.05, (6, n))])
+    W = np.zeros((plant.n_act + 12, n))
+    W[plant.n_act] = 1.0
+    k, c, rd, df = plant.default_parameters()
+    p = np.r_[k, c, rd, df]
+    P = np.tile(p[:, None], (1, n))
+    out: dict = {"instructions": {"rhs": plant.rhs.n_instructions(),
+                                  "inverse": plant.inverse.n_instructions()}}
+    if plant.kane is not None:  # the share of Kane's M and f (with CSE, as in rhs)
+        import casadi as ca
+
+        eq = plant.kane
+        for label, exprs in (("M", [eq.M]), ("f", [eq.f]), ("M and f", [eq.M, eq.f])):
+            v = ca.symvar(ca.vertcat(*[ca.vec(e) for e in exprs]))
+            out["instructions"][label] = ca.Function("part", v, exprs,
+                                                     {"cse": True}).n_instructions()
+
+    def per_eval(f, args):
+        fm = f.map(n, "serial")
+        fm(*args)
+        med, _ = _median_time(lambda: fm(*args), repeat)
+        return med / n
+
+    def per_call(f, args):
+        f(*args)
+        med, _ = _median_time(lambda: f(*args), 200)
+        return med
+
+    split = (X, W, P[:6 * plant.n_act], P[6 * plant.n_act:12 * plant.n_act],
+             P[12 * plant.n_act:12 * plant.n_act + 3], P[12 * plant.n_act + 3:])
+    out["rhs_interpreted"] = per_eval(plant.rhs, split)
+    out["rhs_interpreted_call"] = per_call(plant.rhs, [a[:, 0] for a in split])
+    g = codegen.guarded_rhs(plant, compile=False)
+    out["instructions"]["guarded rhs (rhs + guard, one IK)"] = g.n_instructions()
+    args = (X, W, P, np.full((1, n), 0.025))
+    out["guarded_interpreted"] = per_eval(g, args)
+    t0 = time.perf_counter()
+    info = codegen.build_info(g, cache_dir, jacobian=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", codegen.CompileWarning)
+        gc = codegen.guarded_rhs(plant, cache_dir)
+    out["compile_wall_s"] = time.perf_counter() - t0 if info is None else None
+    out["build_info"] = codegen.build_info(g, cache_dir, jacobian=False)
+    out["compiled"] = gc.class_name() == "External"
+    out["compile_warnings"] = [str(w.message) for w in caught]
+    if out["compiled"]:
+        out["guarded_compiled"] = per_eval(gc, args)
+        out["guarded_compiled_call"] = per_call(gc, [a[:, 0] for a in args])
+        a = np.array(g.map(n)(*args))
+        b = np.array(gc.map(n)(*args))
+        out["compiled_vs_interpreted_max_abs"] = float(np.abs(a - b).max())
+        out["per_instruction_ns"] = out["guarded_compiled"] / g.n_instructions() * 1e9
+        # the same C with the compiler allowed this CPU's instructions (FMA, AVX)
+        native = ("-O3", "-march=native", "-fPIC", "-shared")
+        gn = codegen.compile_function(g, cache_dir, jacobian=False, flags=native)
+        if gn.class_name() == "External":
+            out["guarded_native"] = per_eval(gn, args)
+            out["native_vs_interpreted_max_abs"] = float(
+                np.abs(np.array(gn.map(n)(*args)) - a).max())
+            out["native_build_info"] = codegen.build_info(g, cache_dir, jacobian=False,
+                                                          flags=native)
+    return out
+
+
+def _simulate_uses_codegen() -> bool:
+    import aris_ctrl.simulate as sim
+
+    return "guarded_rhs" in inspect.getsource(sim) or "codegen" in inspect.getsource(sim)
+
+
+@contextlib.contextmanager
+def _no_compile():
+    """ARIS_CTRL_COMPILE=0 inside the block (aris_ctrl.codegen falls back to interpreted)."""
+    old = os.environ.get("ARIS_CTRL_COMPILE")
+    os.environ["ARIS_CTRL_COMPILE"] = "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("ARIS_CTRL_COMPILE", None)
+        else:
+            os.environ["ARIS_CTRL_COMPILE"] = old
+
+
+def bench_simulation(repeat: int, cache_dir) -> dict:
+    """Figures 2 (constant) and 1 (sine): the paper's model (low stiffness, no umbilicals)."""
+    from aris_ctrl import codegen
+    from aris_ctrl.plant import build_plant
+    from aris_ctrl.simulate import Signal, simulate
+
+    model = _load("low", umbilicals=False)
+    k_low = np.concatenate([lk.stiffness for lk in model.linkages])
+    grid = np.linspace(0.0, 10.0, 1001)
+    scenarios = {"fig2": {"fd_x": Signal.constant(1.0)},
+                 "fig1": {"fd_x": Signal.sine(1.0, 0.2)}}
+    native = _simulate_uses_codegen()
+    out: dict = {"simulate_uses_codegen": native}
+    interp = build_plant(model)
+    plants = {"interpreted": interp}
+    if codegen.compiler() is not None:
+        base = build_plant(model)
+        plants["compiled"] = base if native else codegen.compiled_plant(base, cache_dir)
+    results = {}
+    for mode, plant in plants.items():
+        for name, inputs in scenarios.items():
+            def run(plant=plant, inputs=inputs, mode=mode):
+                if mode == "interpreted":
+                    with _no_compile():
+                        return simulate(plant, grid, inputs, stiffness=k_low)
+                return simulate(plant, grid, inputs, stiffness=k_low)
+
+            t0 = time.perf_counter()
+            res = run()
+            first = time.perf_counter() - t0
+            med, runs = _median_time(run, repeat)
+            span = float(res.t[-1] - res.t[0])
+            results[(name, mode)] = res
+            out[f"{name}_{mode}"] = {
+                "wall_s": med, "first_call_s": first, "runs": runs, "simulated_s": span,
+                "rtf": span / med, "wall_per_10s": med * 10.0 / span,
+                "event": str(res.event) if res.event else None}
+    for name in scenarios:
+        if (name, "compiled") in results:
+            a, b = results[(name, "interpreted")], results[(name, "compiled")]
+            n = min(len(a.t), len(b.t))
+            out[f"{name}_compiled"]["max_state_difference"] = float(
+                np.abs(a.x[:n] - b.x[:n]).max())
+    out["integrator_stats"] = _integrator_stats(interp, k_low, cache_dir)
+    with _no_compile():
+        out["profile"] = _profile(lambda: simulate(interp, grid, scenarios["fig2"],
+                                                   stiffness=k_low))
+    return out
+
+
+def _integrator_stats(plant, k_low, cache_dir) -> dict:
+    """The ODE alone over figure 2's 4.38 s on its 0.01-s grid, with the simulator's CVODES
+    settings: right-hand-side evaluations and the integrator's own wall time."""
+    import casadi as ca
+
+    from aris_ctrl import codegen
+    from aris_ctrl.simulate import _DEFAULT_OPTS
+
+    n = plant.n_act
+    k, c, rd, df = plant.default_parameters()
+    p = np.r_[k_low, c, rd, df]
+    w = np.zeros(n + 12)
+    w[n] = 1.0
+    out = {}
+    for mode in ("interpreted", "compiled"):
+        g = codegen.guarded_rhs(plant, cache_dir, compile=(mode == "compiled"))
+        if mode == "compiled" and g.class_name() != "External":
+            continue
+        x = ca.MX.sym("x", 12)
+        F = ca.integrator(f"stats_{mode}", "cvodes", {"x": x, "ode": g(x, w, p, 0.025)},
+                          0.0, [float(t) for t in np.arange(1, 439) * 0.01], _DEFAULT_OPTS)
+        F(x0=np.zeros(12))
+        med, _ = _median_time(lambda F=F: F(x0=np.zeros(12)), 3)
+        st = F.stats()
+        out[mode] = {"wall_s": med, "nfevals": int(st["nfevals"]), "nsteps": int(st["nsteps"]),
+                     "n_call_jacF": int(st.get("n_call_jacF", 0)), "simulated_s": 4.38}
+    return out
+
+
+def _profile(fn, top: int = 10) -> list:
+    """Where one call of ``fn`` spends its time: aris-ctrl's functions and, for each, the
+    CasADi calls it makes directly (cumulative, s)."""
+    pr = cProfile.Profile()
+    pr.enable()
+    fn()
+    pr.disable()
+    st = pstats.Stats(pr, stream=io.StringIO())
+    rows = []
+    for (file, line, func), (_cc, nc, _tt, ct, callers) in st.stats.items():
+        if "aris_ctrl" in file:
+            rows.append((ct, nc, f"{Path(file).name}:{line} {func}"))
+        elif "casadi.py" in file and func == "__call__":
+            for (cf, cl, cfunc), (_c2, n2, _t2, c2) in callers.items():
+                if "aris_ctrl" in cf:
+                    rows.append((c2, n2, f"CasADi Function calls from {Path(cf).name}:{cl} "
+                                         f"{cfunc}"))
+    rows.sort(reverse=True)
+    return [{"cumulative_s": ct, "calls": nc, "where": w} for ct, nc, w in rows[:top]]
+
+
+def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
+    from aris_ctrl import codegen
+    from aris_ctrl.linearize import _jacobian_function, linearize
+    from aris_ctrl.plant import build_plant
+
+    plant = build_plant(_load())
+    t0 = time.perf_counter()
+    linearize(plant)
+    first = time.perf_counter() - t0
+    med, _ = _median_time(lambda: linearize(plant), repeat)
+    F = _jacobian_function(plant, False)
+    out = {"first_call_s": first, "warm_s": med, "instructions": F.n_instructions()}
+    k, c, rd, df = plant.default_parameters()
+    args = (np.zeros(12), np.zeros(plant.n_act + 12), np.r_[k, c, rd, df])
+    out["jacobian_eval_interpreted_s"] = _median_time(lambda: F(*args), repeat)[0]
+    have = codegen.build_info(F, cache_dir, jacobian=False)
+    if have or compile_it:
+        t0 = time.perf_counter()
+        Fc = codegen.compiled_linearization(plant, cache_dir=cache_dir)
+        if have is None:
+            out["compile_wall_s"] = time.perf_counter() - t0
+        if Fc.class_name() == "External":
+            out["jacobian_eval_compiled_s"] = _median_time(lambda: Fc(*args), repeat)[0]
+            out["build_info"] = codegen.build_info(F, cache_dir, jacobian=False)
+    return out
+
+
+DESIGN = "hinf_default.toml"  # the design whose plant, controller and validation are timed
+
+
+def _design_setup():
+    """As ``aris_ctrl.gains.run_design`` does: the design file's model, plant, linearization
+    and design plant (timed as ``setup_s``)."""
+    from aris_ctrl.design_plant import build_design_plant
+    from aris_ctrl.designfile import designs_dir, load_design
+    from aris_ctrl.linearize import linearize
+    from aris_ctrl.params import load_model
+    from aris_ctrl.plant import build_plant
+
+    t0 = time.perf_counter()
+    spec = load_design(designs_dir() / DESIGN)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(spec.model)
+    if not spec.umbilicals:
+        model = model.without_umbilicals()
+    if spec.stiffness is not None:
+        model = model.with_stiffness(spec.stiffness)
+    plant = build_plant(model)
+    k = np.concatenate([lk.stiffness for lk in model.linkages])
+    c = np.concatenate([lk.damping for lk in model.linkages])
+    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+    dp = build_design_plant(G, model, spec.actuators, spec.sensors, spec.disturbance,
+                            spec.weights, info={})
+    return {"spec": spec, "model": model, "plant": plant, "k": k, "c": c, "dp": dp,
+            "setup_s": time.perf_counter() - t0}
+
+
+def child_synthesis(repeat: int) -> None:
+    """Riccati (lqr: state feedback; hinf: slycot sb10ad γ-iteration, output feedback)
+    against the LMIs (hinf_lmi_state, hinf_lmi: cvxpy + Clarabel) on the design plant."""
+    from aris_ctrl import synthesis as syn
+
+    d = _design_setup()
+    opts = {"hinf": {"suboptimality": d["spec"].synthesis.get("suboptimality", 1.05)}}
+    out = {"stage": "synthesis", "setup_s": d["setup_s"], "design": DESIGN,
+           "n_states": int(d["dp"].P.A.shape[0]) if hasattr(d["dp"], "P") else None}
+    for method in ("lqr", "hinf", "hinf_lmi_state", "hinf_lmi"):
+        runs, err, res = [], None, None
+        for _ in range(repeat if method in ("lqr", "hinf") else max(1, min(repeat, 3))):
+            t0 = time.perf_counter()
+            try:
+                res = syn.synthesize(d["dp"], method, **opts.get(method, {}))
+            except Exception as exc:  # a benchmark reports what happened, it does not stop
+                err = f"{type(exc).__name__}: {str(exc)[:300]}"
+                runs.append(time.perf_counter() - t0)
+                break
+            runs.append(time.perf_counter() - t0)
+        out[method] = {"seconds": statistics.median(runs), "runs": runs, "error": err,
+                       "hinf": None if res is None or err else float(res.hinf)}
+        print(json.dumps({"stage": f"progress_{method}"}), flush=True)
+    print(json.dumps(out), flush=True)
+
+
+def child_closed_loop(mode: str, duration: float) -> None:
+    """``duration`` s of the design's broadband validation run (continuous controller,
+    ISS-like stator acceleration at the design's output rate), as ``validate_design``."""
+    from aris_ctrl import codegen
+    from aris_ctrl import synthesis as syn
+    from aris_ctrl.requirements import iss_like_stator_acceleration
+    from aris_ctrl.validate import simulate_closed_loop
+
+    d = _design_setup()
+    spec, dp = d["spec"], d["dp"]
+    res = syn.synthesize(dp, "hinf", suboptimality=spec.synthesis.get("suboptimality", 1.05))
+    Kc = dp.to_physical(res.controller, name="Kc")
+    v = spec.validation
+    t = np.arange(int(round(duration * v.output_rate_hz)) + 1) / v.output_rate_hz
+    S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
+    plant = d["plant"]
+    t0 = time.perf_counter()
+    if mode == "compiled":
+        plant = codegen.compiled_plant(plant)
+    compile_s = time.perf_counter() - t0
+    print(json.dumps({"stage": "ready", "setup_s": d["setup_s"], "compile_s": compile_s}),
+          flush=True)
+    # keep the integrators the module creates, to read their statistics afterwards
+    import casadi as ca
+
+    made = []
+    real_integrator = ca.integrator
+
+    def integrator(*a, **kw):
+        F = real_integrator(*a, **kw)
+        made.append(F)
+        return F
+
+    ca.integrator = integrator
+    t0 = time.perf_counter()
+    run = simulate_closed_loop(plant, dp, Kc, t, S, k=d["k"], c=d["c"])
+    wall = time.perf_counter() - t0
+    ca.integrator = real_integrator
+    stats = {}
+    for F in made:
+        try:
+            st = F.stats()
+        except RuntimeError:
+            continue
+        for key in ("nsteps", "nfevals", "nlinsetups", "n_call_jacF", "netfails", "nncfails",
+                    "t_wall_daeF", "t_wall_jacF", "t_wall_linsolF", "t_wall_total"):
+            if isinstance(st.get(key), int | float):
+                stats[key] = stats.get(key, 0) + st[key]
+    print(json.dumps({"stage": "closed_loop", "mode": mode, "duration_s": duration,
+                      "wall_s": wall, "rtf": duration / wall, "setup_s": d["setup_s"],
+                      "compile_s": compile_s, "n_controller_states": int(Kc.A.shape[0]),
+                      "min_transmission": float(run.min_transmission),
+                      "max_gap_ft": float(np.abs(run.gaps).max()),
+                      "integrator_stats": stats}), flush=True)
+
+
+def _child(args, caps) -> dict:
+    return compare_sympy._run_child(["--child", *args], caps, script=__file__)
+
+
+def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0,
+                      probe: float = 0.2, full: bool = False) -> dict:
+    """A ``probe``-s run of each mode (integrator statistics, real-time factor), then the
+    full ``duration`` when the probe projects it within ``cap`` (or ``full``)."""
+    if importlib.util.find_spec("aris_ctrl.validate") is None:
+        return {"status": NA, "why": "aris_ctrl/validate.py does not exist yet"}
+    out = {"status": "ok", "cap_s": cap, "duration_s": duration, "probe_s": probe}
+    for mode in ("interpreted", "compiled"):
+        got = _child(["closed-loop", mode, "--duration", str(probe)],
+                     {"ready": 900.0, "closed_loop": cap})
+        pr = got.get("closed_loop") or {"error": "probe did not finish"}
+        rec = {"probe": pr}
+        if "ready" in got:
+            rec["compile_s"] = got["ready"].get("compile_s")
+        if pr.get("wall_s"):
+            rec["projected_s"] = pr["wall_s"] * duration / probe
+            if full or rec["projected_s"] <= cap:
+                got = _child(["closed-loop", mode, "--duration", str(duration)],
+                             {"ready": 900.0, "closed_loop": cap})
+                r = got.get("closed_loop") or {}
+                rec.update({k: r.get(k) for k in ("wall_s", "rtf", "integrator_stats")
+                            if r.get(k) is not None})
+                if r.get("finished") is False:
+                    rec["cap_s"] = cap
+        out[mode] = rec
+    return out
+
+
+def bench_synthesis(repeat: int, cap: float) -> dict:
+    if importlib.util.find_spec("aris_ctrl.synthesis") is None:
+        return {"status": NA, "why": "aris_ctrl/synthesis.py does not exist yet"}
+    got = _child(["synthesis", "--repeat", str(repeat)], {"synthesis": cap})
+    r = got.get("synthesis")
+    if not r or r.get("finished") is False:
+        return {"status": "error", "why": f"the synthesis benchmark did not finish in "
+                f"{cap:.0f} s ({(r or {}).get('error', '')[-300:]})"}
+    return {"status": "ok", **r}
+
+
+# --------------------------------------------------------------------------- report
+def _verdict(value, target, smaller_is_better=True) -> str:
+    if value is None:
+        return "—"
+    ok = value <= target if smaller_is_better else value >= target
+    return "met" if ok else "**missed**"
+
+
+def report(R: dict) -> str:
+    L = ["# aris-ctrl benchmarks", "",
+         f"Generated by `benchmarks/run_all.py` on {time.strftime('%Y-%m-%d %H:%M %Z')}.", "",
+         f"**Machine:** {R['machine']}", "",
+         "Every figure is the median of several runs (the count is given) on a machine shared "
+         "with other work: the load average is in the machine line, and a loaded core "
+         "inflates every wall time here, SymPy's and aris-ctrl's alike.", ""]
+    b, e, s, lin = R["build"], R["eval"], R["sim"], R["linearization"]
+    sym = R.get("sympy") or {}
+    s8 = (sym.get("sizes") or {}).get("8", {})
+    s8s = s8.get("sympy") or {}
+    ratio8 = None
+    ratio_txt = "SymPy not run"
+    # the ratio from compare_sympy.py, where both were measured back to back
+    a8 = s8.get("aris") or {}
+    a_t, kq = a8.get("seconds") or b.get("build_s"), a8.get("kane_equations_s")
+    if s8s.get("seconds") is not None and a_t:
+        ratio8 = s8s["seconds"] / a_t
+        ratio_txt = (f"{ratio8:.0f}× (SymPy {fmt_t(s8s['seconds'])} vs {fmt_t(a_t)} back to "
+                     f"back; {s8s['seconds'] / kq:.0f}× for Kane's equations alone)" if kq else
+                     f"{ratio8:.0f}× (SymPy {fmt_t(s8s['seconds'])})")
+    elif s8s and a_t:
+        ratio8 = sym["cap_s"] / a_t
+        ratio_txt = (f"> {ratio8:.0f}× (SymPy not finished in {sym['cap_s'] / 60:.0f} min)")
+    sim2c = s.get("fig2_compiled") or {}
+    sim2i = s.get("fig2_interpreted") or {}
+    cl, syn = R["closed_loop"], R["synthesis"]
+
+    L += ["## Summary", "",
+          "| measurement | interpreted | compiled | ratio to SymPy | target | verdict |",
+          "|---|---:|---:|---:|---|---|",
+          f"| build, {b['n_q']} coordinates, {b['n_bodies']} bodies ({len(b['runs'])} runs) "
+          f"| {fmt_t(b['build_s'])} | — | {ratio_txt} | ≤ 5 s and ≥ 100× | "
+          f"{_verdict(b['build_s'], 5.0)} / {_verdict(ratio8, 100.0, False)} |",
+          f"| one right-hand-side evaluation (in CasADi, per state of a 1000-state batch) | "
+          f"{fmt_t(e['guarded_interpreted'])} | {fmt_t(e.get('guarded_compiled'))} (-O2)"
+          + (f"; {fmt_t(e['guarded_native'])} (-O3 -march=native)" if e.get("guarded_native")
+             else "") + " | — | "
+          f"≤ 20 µs compiled | {_verdict(e.get('guarded_compiled'), 20e-6)} (-O2)"
+          + (f" / {_verdict(e['guarded_native'], 20e-6)} (native)" if e.get("guarded_native")
+             else "") + " |",
+          f"| one right-hand-side call from Python | {fmt_t(e['rhs_interpreted_call'])} | "
+          f"{fmt_t(e.get('guarded_compiled_call'))} | — | — | — |",
+          "| figure 2, 10-s grid" + (f" (stops at {sim2i['simulated_s']:.2f} s: full "
+                                       f"extension)" if sim2i.get("event") else "")
+          + f" | {fmt_t(sim2i.get('wall_s'))} | {fmt_t(sim2c.get('wall_s'))} | — | — | — |",
+          f"| … wall time per 10 s simulated (real-time factor) | "
+          f"{fmt_t(sim2i.get('wall_per_10s'))} ({sim2i.get('rtf', 0):.3g}×) | "
+          f"{fmt_t(sim2c.get('wall_per_10s'))} ({sim2c.get('rtf', 0):.3g}×) | — | ≤ 20 ms | "
+          f"{_verdict(sim2c.get('wall_per_10s') or sim2i.get('wall_per_10s'), 20e-3)} |"]
+    if cl["status"] == "ok":
+        ci, cc = _cl_cell(cl, "interpreted"), _cl_cell(cl, "compiled")
+        best = min((v for v in (cl["interpreted"].get("wall_s"), cl["compiled"].get("wall_s"))
+                    if v is not None), default=None)
+        L.append(f"| {cl['duration_s']:.0f} s closed-loop validation (`{DESIGN}`, continuous "
+                 f"H∞ controller, ISS-like stator input; 1 run) | {ci} | {cc} | — | ≤ 2 s | "
+                 f"{_verdict(best, 2.0) if best else '**missed**'} |")
+    else:
+        L.append(f"| 100 s closed-loop validation | {NA} | {NA} | — | ≤ 2 s | — |")
+    L.append(f"| linearization at home, 12 states × 20 inputs (warm; first call "
+             f"{fmt_t(lin['first_call_s'])}) | {fmt_t(lin['warm_s'])} | "
+             f"{fmt_t(lin.get('jacobian_eval_compiled_s'))} | — | — | — |")
+    if syn["status"] == "ok":
+        L.append(f"| synthesis, Riccati: `hinf` (sb10ad γ-iteration) / `lqr` | "
+                 f"{_syn_cell(syn, 'hinf')} / {_syn_cell(syn, 'lqr')} | — | — | — | — |")
+        L.append(f"| synthesis, LMI (cvxpy + Clarabel): `hinf_lmi` / `hinf_lmi_state` | "
+                 f"{_syn_cell(syn, 'hinf_lmi')} / {_syn_cell(syn, 'hinf_lmi_state')} | — | — "
+                 f"| — | — |")
+    else:
+        L.append(f"| synthesis: LMI vs Riccati | {syn.get('why', NA)} | — | — | — | — |")
+    L.append("")
+
+    L += ["## Build", "",
+          f"`build_plant` of the nominal model ({b['n_q']} coordinates, {b['n_bodies']} "
+          f"bodies, 42 velocity constraints), fresh process, median of {len(b['runs'])}: "
+          f"{fmt_t(b['build_s'])}, of which Kane's equations (`KaneSystem.equations`: "
+          f"partial velocities, A_rs by eight 6 × 6 block solves, Fr + Fr*) "
+          f"{fmt_t(b.get('kane_equations_s'))} and the construction of the CasADi Functions "
+          f"(sorting the expression graphs, common-subexpression elimination of the "
+          f"right-hand side) {fmt_t(b.get('functions_s'))}; peak RSS "
+          f"{b.get('peak_rss_mb') or 0:.0f} MB.  Against SymPy the build is bounded by that "
+          "Function construction: the derivation itself is several hundred times faster.",
+          ""]
+
+    # SymPy
+    L += ["## aris-ctrl against SymPy's KanesMethod", "",
+          "The same ARIS model — the nominal file's first N linkages, with its umbilicals — "
+          "derived by `sympy.physics.mechanics.KanesMethod` (`benchmarks/sympy_model.py`: "
+          "`ReferenceFrame.orient_axis` for the SIMPROT chain, `RigidBody` for pushrods, arms "
+          "and flotor, joint springs and dampers as equal-and-opposite torque pairs, "
+          "`u_dependent` and `velocity_constraints` for N > 1) and by `build_plant`, each in "
+          "its own process (wall time; peak RSS from `getrusage`, or `VmHWM` when SymPy is "
+          "stopped at the cap).  aris-ctrl's figure also builds the reduced right-hand side, "
+          "inverse kinematics and outputs; SymPy's is the derivation of M and f only.", ""]
+    if sym:
+        L += [compare_sympy.table(sym), "",
+              f"SymPy capped at {sym['cap_s'] / 60:.0f} min per size. *What was compared*: "
+              "SymPy's independent speeds are linkage 1's joint rates u₁ (u = q̇, the "
+              "reference's choice), aris-ctrl's the flotor twist u_s = J u₁; at random "
+              "configurations on the constraint manifold (aris-ctrl's closed-form inverse "
+              "kinematics at random poses within ±0.05 ft/rad), random twists, coil forces, "
+              "disturbances (both frames), stator accelerations, stiffness and damping, the "
+              "table gives the largest error relative to the largest entry of SymPy's "
+              "reduced mass matrix against Jᵀ M J, of its forcing against "
+              "Jᵀ (f − M J̇ u₁), and of the flotor-twist accelerations u̇_s (for N > 1 "
+              "SymPy's 6N × 6N system with the acceleration constraints is reduced "
+              "numerically).  J, J̇ u₁ and the dependent rates come from SymPy's own "
+              "kinematics and constraints. Tolerance 1e-9.", "",
+              f"SymPy run: {sym.get('machine', '')}", ""]
+    else:
+        L += ["`benchmarks/compare_sympy.py` has not been run on this machine.", ""]
+
+    # eval detail
+    L += ["## Right-hand side", "",
+          "| function | instructions | per evaluation (batch) | per call from Python |",
+          "|---|---:|---:|---:|",
+          f"| `plant.rhs`, interpreted | {e['instructions']['rhs']} | "
+          f"{fmt_t(e['rhs_interpreted'])} | {fmt_t(e['rhs_interpreted_call'])} |",
+          f"| guarded rhs (the simulator's ODE: rhs + full-extension guard, one inverse "
+          f"kinematics), interpreted | "
+          f"{e['instructions']['guarded rhs (rhs + guard, one IK)']} | "
+          f"{fmt_t(e['guarded_interpreted'])} | — |"]
+    if e.get("compiled"):
+        bi = e.get("build_info") or {}
+        L.append(f"| guarded rhs, compiled (`gcc -O2`, the default) | same | "
+                 f"{fmt_t(e['guarded_compiled'])} | {fmt_t(e['guarded_compiled_call'])} |")
+        if e.get("guarded_native"):
+            nb = e.get("native_build_info") or {}
+            L.append(f"| guarded rhs, compiled with `ARIS_CTRL_CFLAGS=\"-O3 -march=native "
+                     f"-fPIC -shared\"` (this CPU only; FMA: differs by "
+                     f"{e['native_vs_interpreted_max_abs']:.1e}; compiled in "
+                     f"{nb.get('compile_s', float('nan')):.0f} s) | same | "
+                     f"{fmt_t(e['guarded_native'])} | — |")
+        ins = e["instructions"]
+        if "M and f" in ins:
+            L += ["", f"**What bounds it.**  The number of operations: compiled code runs at "
+                  f"{e['per_instruction_ns']:.2f} ns per SX instruction, and the right-hand "
+                  f"side has {ins['rhs']} — Kane's M and f {ins['M and f']} of them (M "
+                  f"{ins['M']}, f {ins['f']}), the eight inverse kinematics "
+                  f"{ins['inverse']}, the rest the 6 × 6 solve and the kinematic half.  "
+                  f"≤ 20 µs needs ≲ {20e-3 / e['per_instruction_ns']:.0f} k instructions "
+                  "at this rate: a leaner M (it is symmetric and depends on q only), not a "
+                  "faster compiler."]
+        L += ["", f"Compiled vs interpreted, 1000 states: largest difference "
+              f"{e['compiled_vs_interpreted_max_abs']:.1e}.  Library: "
+              f"{bi.get('c_bytes', 0) / 1e6:.2f} MB of C, compiled in "
+              f"{bi.get('compile_s', float('nan')):.0f} s (once; then loaded from the cache). "
+              f"Compiled cost per SX instruction: {e['per_instruction_ns']:.2f} ns."]
+    else:
+        L += ["", "No compiled figures: " + "; ".join(e.get("compile_warnings") or ["—"])]
+    L.append("")
+
+    # simulation detail
+    L += ["## Simulation", "",
+          "`simulate(plant, linspace(0, 10, 1001), {'fd_x': 1 lbf}, stiffness=low)` on the "
+          "paper's model (no umbilicals), warm (integrators cached), and figure 1's 0.2-rad/s "
+          "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
+                       if s["simulate_uses_codegen"] else
+                       "The simulator does not use compiled code yet: *compiled* is "
+                       "`simulate(codegen.compiled_plant(plant), …)` (rhs and inverse "
+                       "kinematics compiled, the guard evaluating the inverse kinematics "
+                       "a second time)."), "",
+          "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
+          "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
+    for name in ("fig2", "fig1"):
+        for mode in ("interpreted", "compiled"):
+            r = s.get(f"{name}_{mode}")
+            if not r:
+                continue
+            L.append(f"| {name} | {mode} | {r['simulated_s']:.2f} s | {fmt_t(r['wall_s'])} | "
+                     f"{fmt_t(r['first_call_s'])} | {fmt_t(r['wall_per_10s'])} | "
+                     f"{r['rtf']:.3g}× | {r['event'] or '—'} |")
+    st = s["integrator_stats"]
+    L += ["", "**What bounds it.**  The ODE alone (the simulator's CVODES settings: Adams, "
+          "functional iteration, abstol 1e-12, reltol 1e-10) over figure 2's 4.38 s:", "",
+          "| right-hand side | RHS evaluations | steps | Jacobian evaluations | wall | "
+          "wall / evaluations |", "|---|---:|---:|---:|---:|---:|"]
+    for mode, r in st.items():
+        L.append(f"| {mode} | {r['nfevals']} | {r['nsteps']} | {r['n_call_jacF']} | "
+                 f"{fmt_t(r['wall_s'])} | {fmt_t(r['wall_s'] / r['nfevals'])} |")
+    L += ["", "So 10 s of integration costs about (evaluations per second) × (cost per "
+          "evaluation); the remainder of the simulator's wall time is Python around the "
+          "integrator — chunking, the transmission check on every output, locating the "
+          "full-extension event (Brent's method on single-interval integrations), and "
+          "evaluating the outputs. Profile of one interpreted figure-2 run (cumulative):", "",
+          "| cumulative | calls | where |", "|---:|---:|---|"]
+    for row in s["profile"]:
+        L.append(f"| {fmt_t(row['cumulative_s'])} | {row['calls']} | `{row['where']}` |")
+    L.append("")
+
+    # linearization
+    L += ["## Linearization", "",
+          f"`linearize(plant)` at home: first call {fmt_t(lin['first_call_s'])} (builds the "
+          f"SX Jacobian of ẋ and y, {lin['instructions']} instructions), then "
+          f"{fmt_t(lin['warm_s'])} per call; the Jacobian function alone "
+          f"{fmt_t(lin['jacobian_eval_interpreted_s'])} interpreted"
+          + (f", {fmt_t(lin['jacobian_eval_compiled_s'])} compiled"
+             if lin.get("jacobian_eval_compiled_s") else
+             " (compiled: `codegen.compiled_linearization`, not built here — its C takes "
+             "many minutes of `gcc -O2` at this size; `run_all.py --compile-linearization` "
+             "builds it)") + ".", ""]
+
+    if syn["status"] == "ok":
+        L += ["## Synthesis", "",
+              f"On the design plant of `designs/{DESIGN}` (its set-up — model, plant, "
+              f"linearization, design plant — {fmt_t(syn.get('setup_s'))}); medians of the "
+              "runs given; the achieved closed-loop H∞ norm of each result beside it.", "",
+              "| method | kind | time | runs | achieved H∞ | note |",
+              "|---|---|---:|---:|---:|---|"]
+        kinds = {"lqr": "Riccati, state feedback", "hinf": "Riccati, output feedback",
+                 "hinf_lmi_state": "LMI, state feedback", "hinf_lmi": "LMI, output feedback"}
+        for m, kind in kinds.items():
+            r = syn.get(m) or {}
+            hinf = r.get("hinf")
+            L.append(f"| `{m}` | {kind} | {fmt_t(r.get('seconds'))} | {len(r.get('runs', []))}"
+                     f" | {'—' if hinf is None else f'{hinf:.4g}'} | "
+                     f"{('failed: ' + r['error']) if r.get('error') else ''} |")
+        L.append("")
+    if cl["status"] == "ok":
+        L += ["## Closed-loop validation", "",
+              f"`aris_ctrl.validate.simulate_closed_loop` for the broadband run of "
+              f"`validate_design` (design `{DESIGN}`: continuous H∞ controller, coil lags, "
+              "ISS-like stator acceleration at the design's output rate; CVODES BDF/Newton, "
+              "as the module chooses), each in a child process: first a "
+              f"{cl['probe_s']:g}-s probe, then the full {cl['duration_s']:.0f} s if the "
+              f"probe projects it within the {cl['cap_s'] / 60:.0f}-min cap.  *compiled* passes "
+              "`codegen.compiled_plant(plant)` (rhs, inverse kinematics and outputs in C; the "
+              "Newton Jacobian then by finite differences of the compiled functions instead "
+              "of CasADi's AD through the interpreted graph).", "",
+              f"| plant functions | {cl['duration_s']:.0f} s | probe wall | probe real-time "
+              "factor | steps | RHS evaluations | Jacobians | time in Jacobians | "
+              "time in RHS | compile (once) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for mode in ("interpreted", "compiled"):
+            r = cl.get(mode) or {}
+            pr = r.get("probe") or {}
+            st = pr.get("integrator_stats") or {}
+            L.append(f"| {mode} | {_cl_cell(cl, mode)} | {fmt_t(pr.get('wall_s'))} | "
+                     f"{pr.get('rtf', 0):.3g}× | {st.get('nsteps', '—')} | "
+                     f"{st.get('nfevals', '—')} | {st.get('n_call_jacF', '—')} | "
+                     f"{fmt_t(st.get('t_wall_jacF'))} | {fmt_t(st.get('t_wall_daeF'))} | "
+                     f"{fmt_t(r.get('compile_s')) if mode == 'compiled' else '—'} |")
+        pc = (cl.get("compiled") or {}).get("probe") or {}
+        st = pc.get("integrator_stats") or {}
+        if st.get("nsteps"):
+            L += ["", "**What bounds it.**  The step count: "
+                  f"{st['nsteps'] / cl['probe_s']:.3g} BDF steps per simulated second "
+                  f"(mean step {cl['probe_s'] / st['nsteps'] * 1e6:.3g} µs; "
+                  f"{st.get('netfails', 0)} error-test failures in the probe), each with "
+                  "Newton iterations and a Jacobian every few steps — the loop is stiff "
+                  "(controller and 300-Hz coil poles against sub-hertz suspension modes), its "
+                  "Jacobian runs through the plant's right-hand side *and* outputs, and the "
+                  "stator input is a 200-Hz linear interpolant whose kinks every 5 ms, with "
+                  "atol 1e-12 on unscaled states, keep the steps short.  Compiled code divides "
+                  "the cost per step (mostly the Jacobian) by ~"
+                  + (f"{(cl['interpreted']['probe']['wall_s'] / pc['wall_s']):.0f}"
+                     if (cl.get('interpreted') or {}).get('probe', {}).get('wall_s') else "?")
+                  + ", but 2 s for 100 s needs ~20 µs per simulated millisecond: that "
+                  "takes a different integration of the loop in `validate.py` (longer steps: "
+                  "a smooth or piecewise-constant stator input, scaled tolerances; or the "
+                  "sampled loop's fixed-step RK4 with one compiled step function), not faster "
+                  "functions alone.", ""]
+    pending = [(label, sec) for label, sec in
+               (("100 s of closed-loop validation", cl), ("LMI vs Riccati synthesis time", syn))
+               if sec["status"] != "ok"]
+    if pending:
+        L += ["## Not yet available", ""]
+        for label, sec in pending:
+            L.append(f"* {label}: {sec['why']}.")
+        L.append("")
+    return "\n".join(L)
+
+
+def _cl_cell(cl: dict, mode: str) -> str:
+    r = cl.get(mode) or {}
+    if r.get("wall_s") is not None:
+        return f"{fmt_t(r['wall_s'])} ({r['rtf']:.3g}×)"
+    if r.get("projected_s"):
+        return (f"≈ {fmt_t(r['projected_s'])} projected (not run: over the "
+                f"{cl['cap_s'] / 60:.0f}-min cap)" if not r.get("cap_s") else
+                f"not finished in {r['cap_s'] / 60:.0f} min")
+    return "failed: " + str((r.get("probe") or {}).get("error", ""))[-200:]
+
+
+def _syn_cell(syn: dict, method: str) -> str:
+    r = syn.get(method) or {}
+    if r.get("error"):
+        return f"failed after {fmt_t(r.get('seconds'))}"
+    return fmt_t(r.get("seconds"))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Write benchmarks/RESULTS.md")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--out", type=Path, default=HERE / "RESULTS.md")
+    ap.add_argument("--sympy-json", type=Path, default=None)
+    ap.add_argument("--run-sympy", action="store_true",
+                    help="run compare_sympy.py first (up to ~40 min)")
+    ap.add_argument("--cache-dir", type=Path, default=None,
+                    help="compiled-code cache (default: aris_ctrl.codegen.default_cache_dir())")
+    ap.add_argument("--compile-linearization", action="store_true")
+    ap.add_argument("--json", type=Path, default=None, help="also write the raw figures")
+    ap.add_argument("--actuators", type=int, default=8,
+                    help="use the first N linkages (8; fewer for a quick trial only)")
+    ap.add_argument("--cap", type=float, default=600.0,
+                    help="time cap of the closed-loop and synthesis runs, s")
+    ap.add_argument("--duration", type=float, default=100.0, help=argparse.SUPPRESS)
+    ap.add_argument("--full-closed-loop", action="store_true",
+                    help="run the 100-s closed loop even when the probe projects it past "
+                         "the cap")
+    ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    global N_ACT
+    N_ACT = a.actuators
+    if a.child:
+        if a.child[0] == "synthesis":
+            child_synthesis(a.repeat)
+        elif a.child[0] == "closed-loop":
+            child_closed_loop(a.child[1], a.duration)
+        return 0
+    sj = a.sympy_json or compare_sympy.default_out()
+    if a.run_sympy:
+        compare_sympy.run(out_path=sj)
+    R: dict = {"machine": compare_sympy.machine_line()}
+    R["sympy"] = json.loads(sj.read_text()) if sj.exists() else None
+    print("build ...", flush=True)
+    R["build"] = bench_build(a.repeat)
+    from aris_ctrl.plant import build_plant
+
+    plant = build_plant(_load("low", umbilicals=False))  # the paper's model, as simulated
+    print("right-hand side ...", flush=True)
+    R["eval"] = bench_eval(plant, a.repeat, a.cache_dir)
+    print("simulation ...", flush=True)
+    R["sim"] = bench_simulation(a.repeat, a.cache_dir)
+    print("linearization ...", flush=True)
+    R["linearization"] = bench_linearization(a.repeat, a.cache_dir, a.compile_linearization)
+    print("synthesis ...", flush=True)
+    R["synthesis"] = bench_synthesis(a.repeat, a.cap)
+    print("closed loop ...", flush=True)
+    R["closed_loop"] = bench_closed_loop(a.repeat, a.cap, a.duration,
+                                         full=a.full_closed_loop)
+    text = report(R)
+    tmp = a.out.with_name(a.out.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(a.out)
+    if a.json:
+        a.json.write_text(json.dumps(R, indent=1, default=str))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
