@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "ReportExistsError", "failed_checks"]
+__all__ = ["write_report", "ReportExistsError", "failed_checks", "plot_transmissibility"]
 
 from .errors import ArisError
 
@@ -69,7 +69,10 @@ def _transmissibility_table(merits: dict) -> list[str]:
     return lines
 
 
-def _plot_transmissibility(merits: dict, path: Path) -> None:
+def plot_transmissibility(merits: dict, path=None):
+    """Per-axis transmissibility (dB) of a design's figures of merit: the linear prediction
+    of the sampled loop and, where validated, the nonlinear loop's sine dwells.  Returns the
+    figure (saved to ``path`` and closed when a path is given)."""
     import matplotlib.pyplot as plt
 
     lin = merits["transmissibility_linear_db"]
@@ -93,8 +96,10 @@ def _plot_transmissibility(merits: dict, path: Path) -> None:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"{merits['name']}: stator → flotor acceleration")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
 
 
 def write_report(report, out_dir, force: bool = False) -> Path:
@@ -107,7 +112,7 @@ def write_report(report, out_dir, force: bool = False) -> Path:
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}-"))
     try:
-        _plot_transmissibility(merits, tmp / "transmissibility.png")
+        plot_transmissibility(merits, tmp / "transmissibility.png")
         pngs = ["transmissibility.png"]
         if report.requirement is not None:
             from .requirements import plot_requirement

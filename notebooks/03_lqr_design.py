@@ -20,11 +20,9 @@
 import tempfile
 from pathlib import Path
 
-import matplotlib.pyplot as plt
-import numpy as np
-
 from aris_ctrl.designfile import designs_dir
 from aris_ctrl.gains import run_design
+from aris_ctrl.report import plot_transmissibility
 
 out = Path(tempfile.mkdtemp())
 rep = run_design(designs_dir() / "lqr_default.toml", out, validate=False)
@@ -33,12 +31,4 @@ print(m["method"], "cost/norm achieved:", m["norm"], m["norm_type"])
 print("files:", [Path(f).name for f in rep.files])
 
 # %%
-lin = m["transmissibility_linear_db"]
-f = np.asarray(lin["freqs_hz"])
-T = np.asarray(lin["discrete"])
-fig, ax = plt.subplots(figsize=(7, 4))
-for j, name in enumerate(lin["axes"]):
-    ax.semilogx(f, T[:, j], "o-", label=name)
-ax.axhline(-20, ls=":", color="k")
-ax.set(xlabel="frequency (Hz)", ylabel="transmissibility (dB)", title="LQG, linear loop")
-ax.legend(ncol=3)
+fig = plot_transmissibility(m)
