@@ -21,10 +21,15 @@ of linkage 1, since SymPy's independent speeds are linkage 1's joint rates and a
 the flotor twist), and the flotor-twist accelerations u̇_s, all as the largest error
 relative to the largest entry.
 
-Run ``python benchmarks/compare_sympy.py`` (about 40 min with the cap at 8 actuators; run
-it in the background).  Results go to ``--out`` (JSON; by default
-``$ARIS_CTRL_CACHE/benchmarks/compare_sympy.json`` — beside the compiled-code cache — which
-``benchmarks/run_all.py`` reads) and a table is printed.
+At ``--lambdify-sizes`` (1 and 2 by default) the child then also times what a SymPy user
+does next, ``lambdify(..., cse=True)`` of M and f, under the same cap.  aris-ctrl's
+figure is the whole ``build_plant`` (which ends in CasADi Functions), with the share of
+``KaneSystem.equations`` — the like-for-like part — beside it.
+
+Run ``python benchmarks/compare_sympy.py`` (15–20 min here: SymPy finished every size, the
+N = 2 lambdify reached the cap; run it in the background).  Results go to ``--out`` (JSON;
+by default ``$ARIS_CTRL_CACHE/benchmarks/compare_sympy.json``, beside the model and
+compiled-code caches, which ``benchmarks/run_all.py`` reads) and a table is printed.
 """
 
 from __future__ import annotations

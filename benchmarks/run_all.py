@@ -66,6 +66,10 @@ def _median_time(fn, repeat: int) -> tuple[float, list]:
 def fmt_t(s) -> str:
     if s is None:
         return "—"
+    if s >= 3600:
+        return f"{s / 3600:.2g} h"
+    if s >= 120:
+        return f"{s / 60:.3g} min"
     if s >= 1.0:
         return f"{s:.3g} s"
     if s >= 1e-3:
@@ -154,21 +158,34 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
     out["compiled"] = gc.class_name() == "External"
     out["compile_warnings"] = [str(w.message) for w in caught]
     if out["compiled"]:
-        out["guarded_compiled"] = per_eval(gc, args)
         out["guarded_compiled_call"] = per_call(gc, [a[:, 0] for a in args])
         a = np.array(g.map(n)(*args))
         b = np.array(gc.map(n)(*args))
         out["compiled_vs_interpreted_max_abs"] = float(np.abs(a - b).max())
-        out["per_instruction_ns"] = out["guarded_compiled"] / g.n_instructions() * 1e9
         # the same C with the compiler allowed this CPU's instructions (FMA, AVX)
         native = ("-O3", "-march=native", "-fPIC", "-shared")
         gn = codegen.compile_function(g, cache_dir, jacobian=False, flags=native)
+        timed = {"guarded_compiled": gc.map(n, "serial")}
         if gn.class_name() == "External":
-            out["guarded_native"] = per_eval(gn, args)
+            timed["guarded_native"] = gn.map(n, "serial")
             out["native_vs_interpreted_max_abs"] = float(
                 np.abs(np.array(gn.map(n)(*args)) - a).max())
             out["native_build_info"] = codegen.build_info(g, cache_dir, jacobian=False,
                                                           flags=native)
+        # interleaved, many rounds: on a shared machine both see the same load
+        runs: dict = {k: [] for k in timed}
+        for fm in timed.values():
+            fm(*args)
+        for _ in range(max(15, repeat)):
+            for key, fm in timed.items():
+                t0 = time.perf_counter()
+                fm(*args)
+                runs[key].append((time.perf_counter() - t0) / n)
+        for key, r in runs.items():
+            out[key] = statistics.median(r)
+            out[key + "_min"] = min(r)
+        out["eval_rounds"] = len(runs["guarded_compiled"])
+        out["per_instruction_ns"] = out["guarded_compiled"] / g.n_instructions() * 1e9
     return out
 
 
@@ -236,9 +253,10 @@ def bench_simulation(repeat: int, cache_dir) -> dict:
             out[f"{name}_compiled"]["max_state_difference"] = float(
                 np.abs(a.x[:n] - b.x[:n]).max())
     out["integrator_stats"] = _integrator_stats(interp, k_low, cache_dir)
-    with _no_compile():
-        out["profile"] = _profile(lambda: simulate(interp, grid, scenarios["fig2"],
-                                                   stiffness=k_low))
+    prof_plant = plants.get("compiled", interp)
+    out["profile_mode"] = "compiled" if "compiled" in plants else "interpreted"
+    out["profile"] = _profile(lambda: simulate(prof_plant, grid, scenarios["fig2"],
+                                               stiffness=k_low))
     return out
 
 
@@ -376,7 +394,7 @@ def child_synthesis(repeat: int) -> None:
     print(json.dumps(out), flush=True)
 
 
-def child_closed_loop(mode: str, duration: float) -> None:
+def child_closed_loop(mode: str, duration: float, stator: str = "iss") -> None:
     """``duration`` s of the design's broadband validation run (continuous controller,
     ISS-like stator acceleration at the design's output rate), as ``validate_design``."""
     from aris_ctrl import codegen
@@ -391,6 +409,13 @@ def child_closed_loop(mode: str, duration: float) -> None:
     v = spec.validation
     t = np.arange(int(round(duration * v.output_rate_hz)) + 1) / v.output_rate_hz
     S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
+    if stator == "smooth":  # the diagnosis: sines of the same peak instead of the table
+        import casadi as ca
+
+        amp = float(np.abs(S).max())
+
+        def S(tt):
+            return ca.vertcat(*[amp * ca.sin(2 * np.pi * (1 + j) * tt) for j in range(6)])
     plant = d["plant"]
     t0 = time.perf_counter()
     if mode == "compiled":
@@ -461,6 +486,9 @@ def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0,
                 if r.get("finished") is False:
                     rec["cap_s"] = cap
         out[mode] = rec
+    got = _child(["closed-loop", "compiled", "smooth", "--duration", str(probe)],
+                 {"ready": 900.0, "closed_loop": cap})
+    out["compiled_smooth_probe"] = got.get("closed_loop") or {}
     return out
 
 
@@ -517,7 +545,8 @@ def report(R: dict) -> str:
           f"| build, {b['n_q']} coordinates, {b['n_bodies']} bodies ({len(b['runs'])} runs) "
           f"| {fmt_t(b['build_s'])} | — | {ratio_txt} | ≤ 5 s and ≥ 100× | "
           f"{_verdict(b['build_s'], 5.0)} / {_verdict(ratio8, 100.0, False)} |",
-          f"| one right-hand-side evaluation (in CasADi, per state of a 1000-state batch) | "
+          f"| one right-hand-side evaluation (in CasADi, per state of a 1000-state batch; "
+          f"compiled: median of {e.get('eval_rounds', 0)} interleaved rounds) | "
           f"{fmt_t(e['guarded_interpreted'])} | {fmt_t(e.get('guarded_compiled'))} (-O2)"
           + (f"; {fmt_t(e['guarded_native'])} (-O3 -march=native)" if e.get("guarded_native")
              else "") + " | — | "
@@ -608,14 +637,17 @@ def report(R: dict) -> str:
     if e.get("compiled"):
         bi = e.get("build_info") or {}
         L.append(f"| guarded rhs, compiled (`gcc -O2`, the default) | same | "
-                 f"{fmt_t(e['guarded_compiled'])} | {fmt_t(e['guarded_compiled_call'])} |")
+                 f"{fmt_t(e['guarded_compiled'])} (fastest round "
+                 f"{fmt_t(e['guarded_compiled_min'])}) | "
+                 f"{fmt_t(e['guarded_compiled_call'])} |")
         if e.get("guarded_native"):
             nb = e.get("native_build_info") or {}
             L.append(f"| guarded rhs, compiled with `ARIS_CTRL_CFLAGS=\"-O3 -march=native "
                      f"-fPIC -shared\"` (this CPU only; FMA: differs by "
                      f"{e['native_vs_interpreted_max_abs']:.1e}; compiled in "
                      f"{nb.get('compile_s', float('nan')):.0f} s) | same | "
-                     f"{fmt_t(e['guarded_native'])} | — |")
+                     f"{fmt_t(e['guarded_native'])} (fastest round "
+                     f"{fmt_t(e['guarded_native_min'])}) | — |")
         ins = e["instructions"]
         if "M and f" in ins:
             L += ["", f"**What bounds it.**  The number of operations: compiled code runs at "
@@ -623,7 +655,7 @@ def report(R: dict) -> str:
                   f"side has {ins['rhs']} — Kane's M and f {ins['M and f']} of them (M "
                   f"{ins['M']}, f {ins['f']}), the eight inverse kinematics "
                   f"{ins['inverse']}, the rest the 6 × 6 solve and the kinematic half.  "
-                  f"≤ 20 µs needs ≲ {20e-3 / e['per_instruction_ns']:.0f} k instructions "
+                  f"≤ 20 µs needs ≲ {20 / e['per_instruction_ns']:.0f} k instructions "
                   "at this rate: a leaner M (it is symmetric and depends on q only), not a "
                   "faster compiler."]
         L += ["", f"Compiled vs interpreted, 1000 states: largest difference "
@@ -642,9 +674,9 @@ def report(R: dict) -> str:
           "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
                        if s["simulate_uses_codegen"] else
                        "The simulator does not use compiled code yet: *compiled* is "
-                       "`simulate(codegen.compiled_plant(plant), …)` (rhs and inverse "
-                       "kinematics compiled, the guard evaluating the inverse kinematics "
-                       "a second time)."), "",
+                       "`simulate(codegen.compiled_plant(plant), …)` (rhs, inverse "
+                       "kinematics and outputs compiled; the change proposed for "
+                       "`simulate.py` does exactly this)."), "",
           "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
           "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
     for name in ("fig2", "fig1"):
@@ -663,11 +695,17 @@ def report(R: dict) -> str:
     for mode, r in st.items():
         L.append(f"| {mode} | {r['nfevals']} | {r['nsteps']} | {r['n_call_jacF']} | "
                  f"{fmt_t(r['wall_s'])} | {fmt_t(r['wall_s'] / r['nfevals'])} |")
+    c_int, c_sim = (st.get("compiled") or {}).get("wall_s"), (s.get("fig2_compiled") or {})
+    if c_int and c_sim.get("wall_s"):
+        L += ["", f"Compiled, the ODE itself takes {fmt_t(c_int)} of figure 2's "
+              f"{fmt_t(c_sim['wall_s'])} ({fmt_t(c_int * 10 / 4.38)} per 10 s); the other "
+              f"{fmt_t(c_sim['wall_s'] - c_int)} are the simulator's work around it."]
     L += ["", "So 10 s of integration costs about (evaluations per second) × (cost per "
           "evaluation); the remainder of the simulator's wall time is Python around the "
           "integrator — chunking, the transmission check on every output, locating the "
           "full-extension event (Brent's method on single-interval integrations), and "
-          "evaluating the outputs. Profile of one interpreted figure-2 run (cumulative):", "",
+          f"evaluating the outputs. Profile of one {s.get('profile_mode', '')} figure-2 run "
+          "(cumulative):", "",
           "| cumulative | calls | where |", "|---:|---:|---|"]
     for row in s["profile"]:
         L.append(f"| {fmt_t(row['cumulative_s'])} | {row['calls']} | `{row['where']}` |")
@@ -725,6 +763,14 @@ def report(R: dict) -> str:
                      f"{st.get('nfevals', '—')} | {st.get('n_call_jacF', '—')} | "
                      f"{fmt_t(st.get('t_wall_jacF'))} | {fmt_t(st.get('t_wall_daeF'))} | "
                      f"{fmt_t(r.get('compile_s')) if mode == 'compiled' else '—'} |")
+        sm_ = cl.get("compiled_smooth_probe") or {}
+        ss = sm_.get("integrator_stats") or {}
+        if ss:
+            L.append(f"| compiled, *smooth* stator input (six sines of the table's peak; "
+                     f"diagnosis only) | — | {fmt_t(sm_.get('wall_s'))} | "
+                     f"{sm_.get('rtf', 0):.3g}× | {ss.get('nsteps', '—')} | "
+                     f"{ss.get('nfevals', '—')} | {ss.get('n_call_jacF', '—')} | "
+                     f"{fmt_t(ss.get('t_wall_jacF'))} | {fmt_t(ss.get('t_wall_daeF'))} | — |")
         pc = (cl.get("compiled") or {}).get("probe") or {}
         st = pc.get("integrator_stats") or {}
         if st.get("nsteps"):
@@ -734,17 +780,21 @@ def report(R: dict) -> str:
                   f"{st.get('netfails', 0)} error-test failures in the probe), each with "
                   "Newton iterations and a Jacobian every few steps — the loop is stiff "
                   "(controller and 300-Hz coil poles against sub-hertz suspension modes), its "
-                  "Jacobian runs through the plant's right-hand side *and* outputs, and the "
-                  "stator input is a 200-Hz linear interpolant whose kinks every 5 ms, with "
-                  "atol 1e-12 on unscaled states, keep the steps short.  Compiled code divides "
-                  "the cost per step (mostly the Jacobian) by ~"
+                  "Jacobian runs through the plant's right-hand side *and* outputs — and "
+                  "above all the stator input: a 200-Hz linear interpolant, whose slope jumps "
+                  "every 5 ms restart BDF at order 1 with tiny steps"
+                  + (f" (the same loop with a smooth input of the same peak takes "
+                     f"{ss['nsteps']} steps instead of {st['nsteps']}, "
+                     f"{st['nsteps'] / max(ss['nsteps'], 1):.0f}× fewer)" if ss else "")
+                  + ".  Compiled code divides the cost per step (mostly the Jacobian) by ~"
                   + (f"{(cl['interpreted']['probe']['wall_s'] / pc['wall_s']):.0f}"
                      if (cl.get('interpreted') or {}).get('probe', {}).get('wall_s') else "?")
                   + ", but 2 s for 100 s needs ~20 µs per simulated millisecond: that "
-                  "takes a different integration of the loop in `validate.py` (longer steps: "
-                  "a smooth or piecewise-constant stator input, scaled tolerances; or the "
-                  "sampled loop's fixed-step RK4 with one compiled step function), not faster "
-                  "functions alone.", ""]
+                  "takes a different integration of the loop in `validate.py` (restart the "
+                  "integrator at the table's breakpoints or use a smooth (e.g. cubic) "
+                  "interpolant, scale the tolerances to the states; or the sampled loop's "
+                  "fixed-step RK4 as one compiled step function), not faster functions "
+                  "alone.", ""]
     pending = [(label, sec) for label, sec in
                (("100 s of closed-loop validation", cl), ("LMI vs Riccati synthesis time", syn))
                if sec["status"] != "ok"]
@@ -801,7 +851,8 @@ def main(argv=None) -> int:
         if a.child[0] == "synthesis":
             child_synthesis(a.repeat)
         elif a.child[0] == "closed-loop":
-            child_closed_loop(a.child[1], a.duration)
+            child_closed_loop(a.child[1], a.duration, a.child[2] if len(a.child) > 2
+                              else "iss")
         return 0
     sj = a.sympy_json or compare_sympy.default_out()
     if a.run_sympy:

@@ -15,9 +15,27 @@ import pytest
 
 from aris_ctrl import codegen
 
-pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+
+def _have_compiler() -> bool:
+    old = os.environ.pop("ARIS_CTRL_COMPILE", None)
+    try:
+        return codegen.compiler() is not None
+    finally:
+        if old is not None:
+            os.environ["ARIS_CTRL_COMPILE"] = old
+
+
+pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
 
 RNG = np.random.default_rng(8)
+
+
+@pytest.fixture(autouse=True)
+def _compile_on(monkeypatch):
+    """These tests are about compiled code: on even where the suite turns it off for speed
+    (ARIS_CTRL_COMPILE=0), and with the default flags."""
+    monkeypatch.delenv("ARIS_CTRL_COMPILE", raising=False)
+    monkeypatch.delenv("ARIS_CTRL_CFLAGS", raising=False)
 
 
 @pytest.fixture(scope="session")
@@ -40,8 +58,11 @@ def _params(plant):
 @pytest.fixture(scope="session")
 def sim_rhs(single_plant, cache_dir):
     """The one-linkage guarded right-hand side, interpreted and compiled."""
-    f = codegen.guarded_rhs(single_plant, cache_dir, compile=False)
-    fc = codegen.guarded_rhs(single_plant, cache_dir)
+    with pytest.MonkeyPatch.context() as mp:  # session scope: before the autouse fixture
+        mp.delenv("ARIS_CTRL_COMPILE", raising=False)
+        mp.delenv("ARIS_CTRL_CFLAGS", raising=False)
+        f = codegen.guarded_rhs(single_plant, cache_dir, compile=False)
+        fc = codegen.guarded_rhs(single_plant, cache_dir)
     return f, fc
 
 
