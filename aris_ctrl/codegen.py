@@ -331,6 +331,8 @@ def compiled_plant(plant, cache_dir=None, *, flags=None,
 
     if plant.info.get("compiled"):
         return plant
+    if os.environ.get("ARIS_CTRL_COMPILE", "1").strip().lower() in ("0", "no", "false", "off"):
+        return plant  # compiled code switched off on purpose: no warning
     cache = _plant_cache(plant)
     key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
     if key in cache:

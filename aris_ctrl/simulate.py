@@ -1,7 +1,9 @@
 """Simulation of the ARIS nonlinear and truth models on CasADi's CVODES integrator.
 
 * **No Python in the right-hand side**: the input signals are CasADi expressions of time
-  inside the ODE; the integrator returns a whole chunk of the output grid per call.
+  inside the ODE; the integrator returns a whole chunk of the output grid per call.  The
+  plant's Functions run as compiled C when a C compiler exists (:mod:`aris_ctrl.codegen`;
+  compiled once per model, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
 * **Closure**: the state is the flotor pose and twist; the 48 angles come from each
   linkage's closed-form inverse kinematics (:func:`aris_ctrl.plant.chain_inverse`), so every
   chain closes by construction (coordinate partitioning with exact projection).  The
@@ -28,6 +30,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from .codegen import compiled_plant
 from .errors import ArisError, FullExtensionError
 from .plant import ArisPlant, TruthModel
 
@@ -296,6 +299,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     if t_grid.ndim != 1 or len(t_grid) < 2 or np.any(np.diff(t_grid) <= 0):
         raise ValueError("t_grid must hold ≥ 2 strictly increasing times")
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float)
+    plant = compiled_plant(plant)  # C when a compiler exists (ARIS_CTRL_COMPILE=0: never)
     names = plant.input_names
     p_num = _plant_params(plant, stiffness, damping, dist_point, dist_frame)
     n_act = plant.n_act

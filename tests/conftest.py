@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import matplotlib
 import pytest
 
 matplotlib.use("Agg")
+# The suite runs the interpreted Functions: compiling each plant variant's C takes ~50 s on
+# a cold cache. tests/test_codegen.py switches compiled code on for itself and checks that
+# compiled and interpreted results agree to 1e-12.
+os.environ.setdefault("ARIS_CTRL_COMPILE", "0")
 
 
 def _quiet_load(*args, **kwargs):
