@@ -78,3 +78,19 @@ def k_low(low_model):
     import numpy as np
 
     return np.concatenate([lk.stiffness for lk in low_model.linkages])
+
+
+@pytest.fixture(scope="session")
+def paper_ctx():
+    """The figures' context: plants built once, simulation runs shared between figures."""
+    from aris_ctrl.paper import PaperContext
+
+    return PaperContext()
+
+
+@pytest.fixture(scope="session")
+def figure2_run(paper_ctx):
+    """The run of figures 2 and 3, exactly as the paper figures make it."""
+    from aris_ctrl.paper.configuration import figure2_run
+
+    return figure2_run(paper_ctx)

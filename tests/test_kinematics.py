@@ -48,22 +48,6 @@ def tumbling_run(nominal_plant, k_low):
               "td_y": Signal.sine(-0.5, 1.1), "td_z": Signal.constant(0.3)}
     return simulate(nominal_plant, np.linspace(0.0, 6.0, 301), inputs, stiffness=k_low)
 
-
-@pytest.fixture(scope="module")
-def paper_ctx():
-    from aris_ctrl.paper import PaperContext
-
-    return PaperContext()
-
-
-@pytest.fixture(scope="module")
-def figure2_run(paper_ctx):
-    """The run of figure 2 (and 3), exactly as the paper figures make it."""
-    from aris_ctrl.paper.configuration import figure2_run
-
-    return figure2_run(paper_ctx)
-
-
 # --------------------------------------------------------------------------- basics
 def test_home(kin):
     sol = kin.inverse()

@@ -19,8 +19,8 @@ RNG = np.random.default_rng(20041101)
 
 def test_counts(nominal_plant):
     """17 bodies, 48 coordinates, 42 constraints, A_rs 42 × 6."""
-    assert nominal_plant.info == {**nominal_plant.info, "n_bodies": 17, "n_q": 48,
-                                  "n_constraints": 42}
+    info = nominal_plant.info
+    assert (info["n_bodies"], info["n_q"], info["n_constraints"]) == (17, 48, 42)
     A = np.array(nominal_plant.constraint_matrix(np.zeros(48)))
     assert A.shape == (42, 6) and np.linalg.matrix_rank(A) == 6
 

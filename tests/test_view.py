@@ -21,21 +21,6 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 def kin(nominal_model):
     return Kinematics(nominal_model)
 
-
-@pytest.fixture(scope="module")
-def paper_ctx():
-    from aris_ctrl.paper import PaperContext
-
-    return PaperContext()
-
-
-@pytest.fixture(scope="module")
-def figure2_run(paper_ctx):
-    from aris_ctrl.paper.configuration import figure2_run
-
-    return figure2_run(paper_ctx)
-
-
 def _is_png(path, min_bytes=20_000):
     data = path.read_bytes()
     return data[:8] == PNG_MAGIC and len(data) > min_bytes
