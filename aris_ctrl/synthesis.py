@@ -343,11 +343,16 @@ def _unscale_controller(K: ct.StateSpace, w0: float) -> ct.StateSpace:
     return ct.ss(K.A * w0, K.B * np.sqrt(w0), K.C * np.sqrt(w0), K.D)
 
 
+#: Clarabel settings for the LMIs (its defaults, 1e-8; tighter ones end "inaccurate" on the
+#: ARIS design plant).
+CLARABEL_SETTINGS: dict = {}
+
+
 def _clarabel(prob, time_limit):
     import cvxpy as cp
 
     try:
-        prob.solve(solver=cp.CLARABEL, time_limit=float(time_limit))
+        prob.solve(solver=cp.CLARABEL, time_limit=float(time_limit), **CLARABEL_SETTINGS)
     except cp.error.SolverError as exc:
         return "solver_error", str(exc)
     return prob.status, None

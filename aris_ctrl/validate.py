@@ -144,8 +144,8 @@ def _loop_pieces(plant, dp, k, c):
 
 
 def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, k=None,
-                         c=None, substeps: int = 1, rtol: float = 1e-8,
-                         atol: float = 1e-12) -> ClosedLoopRun:
+                         c=None, substeps: int = 1, rtol: float = 1e-6,
+                         atol: float = 1e-10) -> ClosedLoopRun:
     """Run the nonlinear closed loop.
 
     Parameters
@@ -189,7 +189,7 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
         i_cmd = ca.mtimes(ca.DM(Ck), xk) + ca.mtimes(ca.DM(Dk), y)
         zdot = ca.vertcat(xdot, ca.mtimes(ca.DM(Ak), xk) + ca.mtimes(ca.DM(Bk), y),
                           wc * (kf * i_cmd - f))
-        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000}
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10 ** 7}
         F = ca.integrator("closed_loop", "cvodes", {"x": z, "t": t, "ode": zdot},
                           float(t_grid[0]), [float(v) for v in t_grid[1:]], opts)
         Z = np.hstack([z0.reshape(-1, 1), np.array(F(x0=z0)["xf"])]).T
@@ -302,9 +302,12 @@ def sine_dwell(plant, dp, K, f_hz: float, axis: int, *, amplitude_ft: float = 0.
 
 # --------------------------------------------------------------------------- the job
 def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
-                    axes=range(6)) -> ValidationResult:
-    """Sine dwells (continuous loop at every frequency; sampled loop at those ≥ 1 Hz, whose
-    dwell is short) and a broadband ISS-like run of the continuous loop."""
+                    axes=range(6), max_dwell_s: float = 100.0) -> ValidationResult:
+    """Sine dwells (continuous loop at every frequency, at most ``max_dwell_s`` long — it
+    starts in the linear loop's steady state, so one period is enough; sampled loop at those
+    ≥ 1 Hz, whose dwell is short) and a broadband ISS-like run of the sampled loop at the
+    controller's rate (a tabulated input every few ms makes the variable-step integrator
+    crawl; the fixed-step zero-order-hold loop does not mind)."""
     from .requirements import iss_like_stator_acceleration
 
     v = spec.validation
@@ -313,9 +316,10 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     Ts = np.full((len(freqs), 6), np.nan) if v.sampled else None
     margins = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
     for i, fz in enumerate(freqs):
+        periods = max(1.0, min(v.periods, max_dwell_s * fz))  # one period at 0.01 Hz
         for a in axes:
             Tc, run = sine_dwell(plant, dp, Kc, fz, a, amplitude_ft=v.amplitude_ft,
-                                 periods=v.periods, k=k, c=c)
+                                 periods=periods, k=k, c=c)
             Tn[i, a] = 20 * math.log10(abs(Tc))
             _merge(margins, run)
             if Ts is not None and fz >= 1.0:
@@ -330,7 +334,7 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
                            transmissibility_db={"continuous": Tn, "sampled": Ts},
                            linear_db={"continuous": lin_c, "sampled": lin_d}, margins=margins)
     if v.duration_s > 0:
-        fs = v.output_rate_hz
+        fs = 1.0 / float(Kd.dt)
         t = np.arange(int(round(v.duration_s * fs)) + 1) / fs
         if v.spectrum == "iss":
             S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
@@ -338,7 +342,7 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
             from .requirements import load_stator_series
 
             S = load_stator_series(v.spectrum, t)
-        run = simulate_closed_loop(plant, dp, Kc, t, S, k=k, c=c)
+        run = simulate_closed_loop(plant, dp, Kd, t, S, k=k, c=c)
         res.broadband = run
         m = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
         _merge(m, run)
