@@ -88,6 +88,18 @@ class _Progress:
 
 
 def _job(design, out_dir, force, validate, quiet):
+    """run_design with the model from the cache; a numerical failure becomes an ArisError
+    (exit 1, no traceback)."""
+    from ..errors import ArisError
+
+    try:
+        return _run_job(design, out_dir, force, validate, quiet)
+    except RuntimeError as exc:  # CasADi integrator or solver failures
+        last = str(exc).strip().splitlines()[-1]
+        raise ArisError(f"{design}: the design job failed numerically: {last}") from exc
+
+
+def _run_job(design, out_dir, force, validate, quiet):
     import warnings
 
     from ..cache import load_or_build
