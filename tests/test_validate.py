@@ -92,3 +92,24 @@ def test_gain_files(design, tmp_path):
     write_gain_files(tmp_path, "g", K, {"gamma": 9.0}, force=True)
     assert read_gain_file(files[2])[1]["gamma"] == 9.0
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
+    """The whole job without the (long) nonlinear validation; no silent overwrite."""
+    from aris_ctrl.gains import run_design
+
+    rep = run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
+                     plant=nominal_plant)
+    assert [f.name for f in rep.files] == ["lqr_default.npz", "lqr_default.mat",
+                                           "lqr_default.json"]
+    K, prov = read_gain_file(rep.files[0])
+    assert K.dt == pytest.approx(1e-3) and K.ninputs == 17 and K.noutputs == 8
+    assert prov["method"] == "lqg" and len(prov["design_sha256"]) == 64
+    assert prov["versions"]["control"] and prov["margins"]["sampled_spectral_radius"] < 1
+    fom = rep.figures_of_merit()
+    assert fom["norm"] == pytest.approx(fom["gamma_claimed"], rel=1e-5)
+    T = np.array(fom["transmissibility_linear_db"]["discrete"])
+    assert T.shape == (5, 6) and np.all(T[1] < -20) and np.all(T[3] < -60)
+    with pytest.raises(GainFileExistsError):
+        run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
+                   plant=nominal_plant)
