@@ -330,3 +330,21 @@ def load_design(path) -> DesignSpec:
         compare=tuple(compare), actuators=act, sensors=sens, disturbance=dist,
         weights=weights, rattle_space=rattle, force_limit=flim, synthesis=synthesis,
         validation=val)
+
+
+def design_model(spec: DesignSpec):
+    """The model a design is made for: the design's model file, with or without its
+    umbilicals and at the design's stiffness (the reference's DCM repairs, which ``info``
+    reports, are not repeated here)."""
+    import warnings
+
+    from .params import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(spec.model)
+    if not spec.umbilicals:
+        model = model.without_umbilicals()
+    if spec.stiffness is not None:
+        model = model.with_stiffness(spec.stiffness)
+    return model

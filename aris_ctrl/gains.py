@@ -15,7 +15,6 @@ import json
 import math
 import platform
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -190,9 +189,8 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     """
     from . import synthesis as syn
     from .design_plant import build_design_plant
-    from .designfile import load_design
+    from .designfile import design_model, load_design
     from .linearize import linearize
-    from .params import load_model
     from .plant import build_plant
 
     times = {}
@@ -203,13 +201,7 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     if not force and any(t.exists() for t in targets):
         raise GainFileExistsError(f"gain file(s) exist in {out_dir} for {spec.name} (use "
                                   "force to overwrite)")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the reference's DCM repairs: reported by 'info'
-        model = load_model(spec.model)
-    if not spec.umbilicals:
-        model = model.without_umbilicals()
-    if spec.stiffness is not None:
-        model = model.with_stiffness(spec.stiffness)
+    model = design_model(spec)
     if plant is None or plant.model.sha256 != model.sha256 or (
             len(plant.model.umbilicals) != len(model.umbilicals)):
         plant = build_plant(model)

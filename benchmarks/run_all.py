@@ -344,20 +344,13 @@ def _design_setup():
     """As ``aris_ctrl.gains.run_design`` does: the design file's model, plant, linearization
     and design plant (timed as ``setup_s``)."""
     from aris_ctrl.design_plant import build_design_plant
-    from aris_ctrl.designfile import designs_dir, load_design
+    from aris_ctrl.designfile import design_model, designs_dir, load_design
     from aris_ctrl.linearize import linearize
-    from aris_ctrl.params import load_model
     from aris_ctrl.plant import build_plant
 
     t0 = time.perf_counter()
     spec = load_design(designs_dir() / DESIGN)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        model = load_model(spec.model)
-    if not spec.umbilicals:
-        model = model.without_umbilicals()
-    if spec.stiffness is not None:
-        model = model.with_stiffness(spec.stiffness)
+    model = design_model(spec)
     plant = build_plant(model)
     k = np.concatenate([lk.stiffness for lk in model.linkages])
     c = np.concatenate([lk.damping for lk in model.linkages])

@@ -100,25 +100,16 @@ def _job(design, out_dir, force, validate, quiet):
 
 
 def _run_job(design, out_dir, force, validate, quiet):
-    import warnings
-
     from ..cache import load_or_build
-    from ..designfile import load_design
+    from ..designfile import design_model, load_design
     from ..gains import run_design
-    from ..params import load_model
 
     spec = load_design(design)
     prog = _Progress(quiet, 2)
     t0 = time.perf_counter()
     try:
         prog.step("model: build or load from cache")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = load_model(spec.model)
-        if not spec.umbilicals:
-            model = model.without_umbilicals()
-        if spec.stiffness is not None:
-            model = model.with_stiffness(spec.stiffness)
+        model = design_model(spec)
         plant = load_or_build(model)
         prog.done()
         prog.step("synthesis, nonlinear validation, gain files")
