@@ -323,12 +323,6 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
                                 (sig_spec, n_out, transmission_limit,
                                  tuple(sorted(opts.items()))), opts)
 
-    def tau_of(xk):
-        return np.array(plant.inverse(xk)[2]).ravel()
-
-    def advance(xa, ta, tb):
-        return np.array(integ(1)(x0=xa, p=np.r_[ta, tb - ta, p_num])["xf"]).ravel()
-
     xs = [x0]
     event = None
     breaks = set()
@@ -337,7 +331,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
             breaks.update(v.breakpoints())
     i = 0
     N = len(t_grid)
-    tau0 = tau_of(x0)
+    tau0 = np.array(plant.inverse(x0)[2]).ravel()
     if np.any(np.abs(tau0) < transmission_limit):
         raise FullExtensionError(f"initial state is at full extension of actuator "
                                  f"{int(np.argmin(np.abs(tau0))) + 1}")
@@ -378,7 +372,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
         event = _locate_event(plant, integ, p_num, xs[-1], t_grid[i], t_grid[i + 1],
                               transmission_limit)
         if event is None:  # the single step succeeds with margin: carry on
-            xs.append(advance(xs[-1], t_grid[i], t_grid[i + 1]))
+            xs.append(_advance(integ, p_num, xs[-1], t_grid[i], t_grid[i + 1]))
             i += 1
             continue
         break
@@ -392,14 +386,16 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     return res
 
 
+def _advance(integ, p_num, x, t0, t1) -> np.ndarray:
+    """The state at ``t1`` from ``x`` at ``t0`` (one single-interval integrator call)."""
+    return np.array(integ(1)(x0=x, p=np.r_[t0, t1 - t0, p_num])["xf"]).ravel()
+
+
 def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
                   n_sub: int = 32) -> FullExtensionEvent | None:
     """First time in (ta, tb] where min |τ| reaches ``limit`` or the integrator fails;
     None when neither happens on the interval.  A dense sub-grid brackets the crossing in
     one integrator call; Brent's method then refines it on one sub-interval."""
-
-    def advance(x, t0, t1):
-        return np.array(integ(1)(x0=x, p=np.r_[t0, t1 - t0, p_num])["xf"]).ravel()
 
     def margin(x):
         if not np.all(np.isfinite(x)):
@@ -423,12 +419,12 @@ def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
         if t <= t_lo:
             return margin(x_lo)
         try:
-            return margin(advance(x_lo, t_lo, t))
+            return margin(_advance(integ, p_num, x_lo, t_lo, t))
         except RuntimeError:
             return -1.0
 
     te = brentq(g, t_lo, t_hi, xtol=1e-10 * max(1.0, abs(t_hi)), rtol=1e-12)
-    xe = advance(x_lo, t_lo, te) if te > t_lo else np.asarray(x_lo)
+    xe = _advance(integ, p_num, x_lo, t_lo, te) if te > t_lo else np.asarray(x_lo)
     _, reach, tau, length = (np.array(v).ravel() for v in plant.inverse(xe))
     k = int(np.argmin(np.abs(tau)))
     return FullExtensionEvent(actuator=k + 1, time=float(te), state=xe,
@@ -475,10 +471,3 @@ def simulate_truth(truth: TruthModel, t_grid, inputs: dict | None = None, x0=Non
     W = np.array(wfun.map(len(t_grid))(t_grid.reshape(1, -1))).T
     pos = truth.home_position + X[:, 0:3] @ truth.R_S_H.T
     return SimulationResult(t=t_grid, x=X, inputs=W, input_names=names, position_S=pos)
-
-
-def max_deviation(a: SimulationResult, b: SimulationResult, cols=slice(0, 3)) -> float:
-    """Largest |a − b| over the common times of the chosen state columns."""
-    n = min(len(a.t), len(b.t))
-    return float(np.max(np.abs(a.x[:n, cols] - b.x[:n, cols])))
-
