@@ -21,7 +21,8 @@ The generalized plant ``P`` (:func:`build_design_plant`)
 --------------------------------------------------------
 Built with :func:`control.interconnect` from named blocks, so every signal keeps its name::
 
-    w = [w_as_x … w_als_z,  w_fd_x … w_td_z,  n_<head>_a<c> …,  n_gap1 … n_gapn]
+    w = [w_as_x … w_als_z,  w_fd_x … w_td_z,  n_<head>_a<c> …,  n_gap1 … n_gapn,
+         (w_du_x … w_du_yaw)]
     u = [u1 … un]                                          (normalised current commands)
     z = [z_acc_x … z_alpha_z,  z_rat_x … z_rat_yaw,  z_u1 … z_un]
     y = [y_<head>_a<c> …,  y_gap1 … y_gapn]                (normalised measurements)
@@ -37,7 +38,11 @@ All signals of ``P`` are normalised so that the synthesis sees numbers of order 
   flotor acceleration);
 * ``z_rat = ω_r² · pose / a_ref`` (rotations: ``/ α_ref``): bounds the relative motion
   ``(T − 1)/s²``, which forces the quasi-static pass-through below the corner ``ω_r``;
-* ``z_u = ρ · u`` — the effort weight.
+* ``z_u = ρ · u`` — the effort weight;
+* ``w_du`` (only when ``Weights.input_uncertainty`` is not zero) — a disturbance
+  ``β ω_b/(s + ω_b) · w_du`` added to ``u``: through ``z_u`` and ``z_rat`` it bounds the input
+  sensitivity below ``ω_b``, the loop's robustness to the umbilicals' and linkages' stiffness
+  (see :class:`Weights`).
 
 ``W_p(s) = H · ((s + ω_z)/(s + ω_p))^m · (ω_r/(s + ω_r))^r`` with ``(ω_z/ω_p)^m = L/H``
 (:class:`Weights`): the DC gain ``L`` (< 1, so that ``T(0) = 1`` costs less than γ = 1), the
@@ -183,6 +188,16 @@ class Weights:
         what keeps the loop's bandwidth below what the coils and the sample rate allow.
     effort_hf_ratio : float
         k.
+    input_uncertainty : tuple of float
+        ``(β_translation, β_rotation)``: the level of a low-pass disturbance
+        ``β ω_b/(s + ω_b) · w_du`` added to the normalised commands (``(0, 0)``: none).  It is
+        the robustness channel: without it the optimal controller cancels the umbilicals'
+        stiffness by positive gap feedback (the loop gain at DC is ≈ 1, the disk margin
+        ≈ 0.002) and a millimetre off home the nonlinear loop is unstable; with it the
+        synthesis must keep the return difference away from zero below ω_b, and raises the
+        rack's apparent mass with the accelerometers instead.
+    input_uncertainty_corner_hz : float
+        ω_b/2π, Hz.
     """
 
     accel_dc_gain: float = 0.5
@@ -195,6 +210,8 @@ class Weights:
     effort: float = 0.1
     effort_corner_hz: float = math.inf
     effort_hf_ratio: float = 100.0
+    input_uncertainty: tuple = (0.0, 0.0)
+    input_uncertainty_corner_hz: float = 0.02
 
 
 def acceleration_weight(w: Weights) -> ct.TransferFunction:
@@ -293,9 +310,12 @@ class DesignPlant:
                 "D21": P.D[nz:, :nw], "D22": P.D[nz:, nw:]}
 
     def performance_slices(self) -> dict:
-        """Index ranges of the w and z groups, by name."""
+        """Index ranges of the w and z groups, by name (``w_input``: the input-uncertainty
+        channel, empty when the design has none)."""
+        nw = len(self.w_names)
         return {"w_stator": slice(0, 6), "w_direct": slice(6, 12), "w_noise": slice(12, 24),
-                "z_acc": slice(0, 6), "z_rattle": slice(6, 12), "z_effort": slice(12, 18)}
+                "w_input": slice(24, nw), "z_acc": slice(0, 6), "z_rattle": slice(6, 12),
+                "z_effort": slice(12, 18)}
 
     # ------------------------------------------------------------------ units
     def to_physical(self, K: ct.StateSpace, name: str = "controller") -> ct.StateSpace:
@@ -435,7 +455,8 @@ def _skew(r):
 def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | None = None,
                        sensors: SensorData | None = None,
                        disturbance: DisturbanceData | None = None,
-                       weights: Weights | None = None, info: dict | None = None) -> DesignPlant:
+                       weights: Weights | None = None, info: dict | None = None,
+                       delay: float = 0.0) -> DesignPlant:
     """Assemble the normalised generalized plant for synthesis.
 
     Sensor fusion and force allocation are part of the design plant (static, exact maps):
@@ -461,6 +482,11 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
         For the accelerometer heads (names, positions, noise) and the number of actuators.
     actuators, sensors, disturbance, weights :
         Data; defaults as in the dataclasses (sensor noise from the model file).
+    delay : float
+        s: the digital loop's delay (a zero-order hold is half a sample), put in front of the
+        coils as a first-order Padé all-pass ``(1 − sτ/2)/(1 + sτ/2)`` so that the
+        continuous synthesis leaves phase for the sampled loop; the analysis plant keeps no
+        such term (its sampled loop is exact).
 
     Returns
     -------
@@ -517,13 +543,32 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     S_f = alloc @ np.diag(a_u)  # lbf per unit u
     S_u = S_f / actuators.force_per_ampere  # A per unit u
     u_names = [f"u_{a}" for a in AXES]
+    beta = np.repeat(np.asarray(weights.input_uncertainty, float), 3)
+    robust = bool(np.any(beta > 0))
+    w_du = [f"w_du_{a}" for a in AXES] if robust else []
+    extra = []
+    if robust:  # u_applied = u + β ω_b/(s + ω_b) w_du
+        wb = 2 * math.pi * weights.input_uncertainty_corner_hz
+        ua = [f"ua_{a}" for a in AXES]
+        du = [f"du_{a}" for a in AXES]
+        extra = [ct.ss(-wb * np.eye(6), wb * np.eye(6), np.diag(beta), np.zeros((6, 6)),
+                       inputs=w_du, outputs=du, states=[f"wdu_{a}" for a in AXES],
+                       name="W_input"),
+                 _static(np.hstack([np.eye(6), np.eye(6)]), u_names + du, ua, "input_sum")]
+    lag_in = ua if robust else u_names
+    if delay > 0:  # first-order Padé: −1 + (4/τ)/(s + 2/τ)
+        ud = [f"ud_{a}" for a in AXES]
+        extra.append(ct.ss(-2.0 / delay * np.eye(6), np.eye(6), 4.0 / delay * np.eye(6),
+                           -np.eye(6), inputs=lag_in, outputs=ud,
+                           states=[f"delay_{a}" for a in AXES], name="delay"))
+        lag_in = ud
     wc = actuators.omega
     if math.isfinite(wc):
-        lag = ct.ss(-wc * np.eye(6), wc * np.eye(6), S_f, np.zeros((n, 6)), inputs=u_names,
+        lag = ct.ss(-wc * np.eye(6), wc * np.eye(6), S_f, np.zeros((n, 6)), inputs=lag_in,
                     outputs=[f"f_act{k + 1}" for k in range(n)],
                     states=[f"coil_{a}" for a in AXES], name="coils")
     else:  # ideal coils (a model for quick studies; the validation keeps no lag either)
-        lag = _static(S_f, u_names, [f"f_act{k + 1}" for k in range(n)], "coils")
+        lag = _static(S_f, lag_in, [f"f_act{k + 1}" for k in range(n)], "coils")
 
     # exogenous inputs: normalised stator acceleration and direct load
     lev = disturbance
@@ -558,17 +603,17 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     else:
         effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
 
-    inputs = w_st + w_dir + n_names + u_names
+    inputs = w_st + w_dir + n_names + w_du + u_names
     outputs = z_acc + z_rat + z_u + y_names
-    P = ct.interconnect([G, lag, dist, sens, *blocks, rattle, effort],
+    P = ct.interconnect([G, lag, dist, sens, *blocks, rattle, effort, *extra],
                         inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
                         name="aris_design_plant", check_unused=False)
     P = ct.ss(P.A, P.B, P.C, P.D, states=list(P.state_labels), inputs=inputs, outputs=outputs,
               name="aris_design_plant")
     return DesignPlant(
-        P=P, nmeas=len(y_names), ncon=6, w_names=tuple(w_st + w_dir + n_names),
+        P=P, nmeas=len(y_names), ncon=6, w_names=tuple(w_st + w_dir + n_names + w_du),
         u_names=tuple(u_names), z_names=tuple(z_acc + z_rat + z_u), y_names=tuple(y_names),
         linear=G, measurement_names=tuple(meas),
         command_names=tuple(f"i_cmd{k + 1}" for k in range(n)), S_y=S_y, S_u=S_u,
         actuators=actuators, sensors=sensors, disturbance=disturbance, weights=weights,
-        info=dict(info or {}))
+        info={**(info or {}), "delay_s": float(delay)})

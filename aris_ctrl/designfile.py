@@ -22,9 +22,14 @@ Schema (every table and key; anything else is rejected with a
                   ``rolloff_order`` (see :class:`aris_ctrl.design_plant.Weights`).
 ``[weights.rattle]`` ``corner_hz``.
 ``[weights.effort]`` ``weight``, ``corner_hz``, ``hf_ratio``.
+``[weights.input_uncertainty]`` ``translation``, ``rotation`` (β, per unit command; 0: no
+channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.Weights`.
 ``[limits]``      ``rattle_space`` (ft, largest gap excursion), ``force_limit`` (lbf; default:
                   the actuators').
-``[synthesis]``   options of the method: ``suboptimality`` (Riccati H∞: central controller
+``[synthesis]``   ``delay_samples`` (default 1: the digital loop's delay, in sample periods,
+                  put in the design plant as a Padé term so that the continuous design
+                  leaves phase for the hold and Tustin's warping; 0: none); options of the
+                  method: ``suboptimality`` (Riccati H∞: central controller
                   at this multiple of γ_opt), ``strictly_proper`` (LMI: D_K = 0),
                   ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s).
 ``[validation]``  ``enabled``, ``frequencies_hz``, ``amplitude_ft`` (sine-dwell relative motion),
@@ -256,6 +261,8 @@ def load_design(path) -> DesignSpec:
     tb = "weights.acceleration"
     wr = rd.table("weights.rattle", {"corner_hz"})
     we = rd.table("weights.effort", {"weight", "corner_hz", "hf_ratio"})
+    wi = rd.table("weights.input_uncertainty", {"translation", "rotation", "corner_hz"})
+    ti = "weights.input_uncertainty"
     weights = Weights(
         accel_dc_gain=rd.number(wa, tb, "dc_gain", wd.accel_dc_gain, positive=True),
         accel_hf_gain=rd.number(wa, tb, "hf_gain", wd.accel_hf_gain, positive=True),
@@ -271,7 +278,12 @@ def load_design(path) -> DesignSpec:
         effort_corner_hz=rd.number(we, "weights.effort", "corner_hz", wd.effort_corner_hz,
                                    positive=True, allow_inf=True),
         effort_hf_ratio=rd.number(we, "weights.effort", "hf_ratio", wd.effort_hf_ratio,
-                                  positive=True))
+                                  positive=True),
+        input_uncertainty=(
+            rd.number(wi, ti, "translation", wd.input_uncertainty[0], nonneg=True),
+            rd.number(wi, ti, "rotation", wd.input_uncertainty[1], nonneg=True)),
+        input_uncertainty_corner_hz=rd.number(wi, ti, "corner_hz",
+                                              wd.input_uncertainty_corner_hz, positive=True))
     if not weights.accel_dc_gain < weights.accel_hf_gain:
         rd.fail(tb, "dc_gain", f"less than hf_gain ({weights.accel_hf_gain:g})")
 
@@ -280,13 +292,14 @@ def load_design(path) -> DesignSpec:
     flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
 
     sy = rd.table("synthesis", {"strictly_proper", "coupling_margin", "time_limit",
-                                "suboptimality"})
+                                "suboptimality", "delay_samples"})
     synthesis = {}
     if "strictly_proper" in sy:
         synthesis["strictly_proper"] = rd.boolean(sy, "synthesis", "strictly_proper", False)
     for key in ("coupling_margin", "time_limit", "suboptimality"):
         if key in sy:
             synthesis[key] = rd.number(sy, "synthesis", key, positive=True)
+    synthesis["delay_samples"] = rd.number(sy, "synthesis", "delay_samples", 1.0, nonneg=True)
     if synthesis.get("suboptimality", 1.0) < 1.0:
         rd.fail("synthesis", "suboptimality", "a number ≥ 1")
 
@@ -348,3 +361,14 @@ def design_model(spec: DesignSpec):
     if spec.stiffness is not None:
         model = model.with_stiffness(spec.stiffness)
     return model
+
+
+def design_plant(spec: DesignSpec, linear, model, info: dict | None = None):
+    """The design plant of a design file: :func:`aris_ctrl.design_plant.build_design_plant`
+    of ``linear`` (the linearized ``model``) with the file's actuators, sensors,
+    disturbance levels, weights and digital delay (``delay_samples`` sample periods)."""
+    from .design_plant import build_design_plant
+
+    return build_design_plant(linear, model, spec.actuators, spec.sensors, spec.disturbance,
+                              spec.weights, info=info,
+                              delay=spec.synthesis.get("delay_samples", 0.0) * spec.sample_time)

@@ -27,6 +27,12 @@ __all__ = ["write_gain_files", "read_gain_file", "run_design", "DesignReport",
            "GainFileExistsError", "versions"]
 
 
+#: Where the quasi-static pass-through is checked (Hz): below the 0.01 Hz of the g-LIMIT
+#: requirement, |T| must be within ``PASS_THROUGH_DB`` of 0 dB.
+PASS_THROUGH_HZ = 0.001
+PASS_THROUGH_DB = 1.0
+
+
 class GainFileExistsError(ArisError):
     """A gain file exists and ``force`` was not given."""
 
@@ -162,7 +168,7 @@ class DesignReport:
 
 
 def run_design(design_path, out_dir=None, force: bool = False, validate: bool | None = None,
-               plant=None) -> DesignReport:
+               plant=None, progress=None) -> DesignReport:
     """Do the whole job for one design file.
 
     Load the model (with the design's stiffness and umbilicals), build and linearize the
@@ -182,14 +188,16 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
         Override the design file's ``[validation] enabled``.
     plant : ArisPlant, optional
         A plant already built for the same model file (saves ~1 s).
+    progress : callable, optional
+        ``progress(label)`` after each validation run (see
+        :func:`aris_ctrl.validate.validate_design`).
 
     Returns
     -------
     DesignReport
     """
     from . import synthesis as syn
-    from .design_plant import build_design_plant
-    from .designfile import design_model, load_design
+    from .designfile import design_model, design_plant, load_design
     from .linearize import linearize
     from .plant import build_plant
 
@@ -212,10 +220,9 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     info = {"model": str(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "variant": model.variant,
             "umbilicals": len(model.umbilicals)}
-    dp = build_design_plant(G, model, spec.actuators, spec.sensors, spec.disturbance,
-                            spec.weights, info=info)
+    dp = design_plant(spec, G, model, info=info)
     t1 = time.perf_counter()
-    opts = _method_options(spec.method, spec.synthesis)
+    opts = method_options(spec.method, spec.synthesis)
     res = syn.synthesize(dp, spec.method, **opts)
     times["synthesis"] = time.perf_counter() - t1
     if res.state_feedback:
@@ -226,7 +233,7 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
         if m == spec.method:
             continue
         try:
-            comparisons[m] = syn.synthesize(dp, m, **_method_options(m, spec.synthesis))
+            comparisons[m] = syn.synthesize(dp, m, **method_options(m, spec.synthesis))
         except ArisError as exc:
             comparisons[m] = exc
     comparisons = {k_: v for k_, v in comparisons.items() if not isinstance(v, Exception)}
@@ -243,7 +250,10 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     Td = dp.transmissibility(Kd, freqs)
     trans = {"freqs_hz": freqs, "axes": ["x", "y", "z", "roll", "pitch", "yaw"],
              "continuous": (20 * np.log10(Tc)).tolist(),
-             "discrete": (20 * np.log10(Td)).tolist()}
+             "discrete": (20 * np.log10(Td)).tolist(),
+             "pass_through_hz": PASS_THROUGH_HZ,
+             "pass_through_db": (20 * np.log10(dp.transmissibility(Kd, [PASS_THROUGH_HZ])[0])
+                                 ).tolist()}
     margins = syn.stability_margins(dp, Kd)
     margins["sampled_spectral_radius"] = rho
     report = DesignReport(spec=spec, design_plant=dp, result=res, controller=Kc,
@@ -255,7 +265,8 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
         from .validate import validate_design
 
         t2 = time.perf_counter()
-        report.validation = validate_design(plant, dp, Kc, Kd, spec, k=k, c=c)
+        report.validation = validate_design(plant, dp, Kc, Kd, spec, k=k, c=c,
+                                            progress=progress)
         times["validation"] = time.perf_counter() - t2
         bb = report.validation.broadband
         if bb is not None:
@@ -281,7 +292,7 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     return report
 
 
-def _method_options(method: str, synthesis: dict) -> dict:
+def method_options(method: str, synthesis: dict) -> dict:
     allowed = {"hinf": ("suboptimality",),
                "hinf_lmi": ("strictly_proper", "coupling_margin", "time_limit"),
                "hinf_lmi_state": ("time_limit",)}.get(method, ())

@@ -33,10 +33,51 @@ def _nonlinear(merits: dict):
     return None if v is None else [[np.nan if x is None else x for x in row] for row in v]
 
 
+#: Isolation targets (the g-LIMIT requirement): transmissibility ≤ this many dB at these
+#: frequencies (Hz), every axis.
+TARGETS_DB = {0.1: -20.0, 10.0: -60.0}
+
+
+def isolation_targets(merits: dict) -> list[dict]:
+    """The isolation targets, per frequency and axis: the value judged (nonlinear loop when
+    validated, else the linear prediction of the sampled loop), the limit and the verdict;
+    plus the quasi-static pass-through (linear, sampled loop)."""
+    from .gains import PASS_THROUGH_DB
+
+    lin = merits["transmissibility_linear_db"]
+    nonlin = _nonlinear(merits)
+    rows = []
+    for f, lim in TARGETS_DB.items():
+        if f not in lin["freqs_hz"]:
+            continue
+        i = lin["freqs_hz"].index(f)
+        for j, ax in enumerate(lin["axes"]):
+            nv = None if nonlin is None else nonlin[i][j]
+            v, src = (nv, "nonlinear") if nv is not None and np.isfinite(nv) else (
+                lin["discrete"][i][j], "linear")
+            rows.append({"freq_hz": f, "axis": ax, "db": v, "limit_db": lim, "source": src,
+                         "met": bool(v <= lim)})
+    pt = lin.get("pass_through_db")
+    if pt is not None:
+        for j, ax in enumerate(lin["axes"]):
+            rows.append({"freq_hz": lin["pass_through_hz"], "axis": ax, "db": pt[j],
+                         "limit_db": f"±{PASS_THROUGH_DB:g}", "source": "linear",
+                         "met": bool(abs(pt[j]) <= PASS_THROUGH_DB)})
+    return rows
+
+
 def failed_checks(merits: dict) -> list[str]:
-    """What the design's nonlinear validation and requirement check say failed."""
-    out = []
+    """What the design's nonlinear validation, isolation targets and requirement check say
+    failed."""
+    out = [f"isolation target: {r['axis']} {r['db']:.1f} dB at {r['freq_hz']:g} Hz "
+           f"({r['source']}; limit {r['limit_db']} dB)"
+           for r in isolation_targets(merits) if not r["met"]]
     val = merits.get("validation") or {}
+    rob = val.get("robustness") or {}
+    if rob and not rob.get("max_real_part", -1) < 0:
+        out.append(f"robustness: the loop linearized at {rob['worst_pose'][0]} "
+                   f"{rob['worst_pose'][1]:+g} is unstable (Re λ = "
+                   f"{rob['max_real_part']:.3g} 1/s)")
     for key in ("dwell_margins", "broadband_margins"):
         m = val.get(key) or {}
         if m.get("rattle_margin", 1) < 0:
@@ -143,14 +184,34 @@ def _summary(m: dict, pngs: list[str]) -> str:
     lines += ["## Transmissibility (dB): linear / nonlinear", ""]
     lines += _transmissibility_table(m)
     lines.append("")
+    lines += ["## Isolation targets", "", "| frequency | axis | dB | limit | from | met |",
+              "|---:|---|---:|---:|---|---|"]
+    lines += [f"| {r['freq_hz']:g} Hz | {r['axis']} | {_fmt(r['db'])} | {r['limit_db']} | "
+              f"{r['source']} | {'yes' if r['met'] else '**no**'} |"
+              for r in isolation_targets(m)]
+    lines.append("")
     req = m.get("requirement")
     if req:
-        lines += ["## ISS vibratory requirement (⅓-octave bands)", ""]
+        lines += ["## ISS vibratory requirement (⅓-octave bands, broadband nonlinear run)", ""]
         worst = req.get("worst_margin_db")
         lines.append(f"Worst band margin: {_fmt(worst, 1)} dB; all bands met: "
                      f"{req.get('passed')}.")
+        lines += ["", "| band centre (Hz) | limit (µg) | RMS x / y / z (µg) | margin (dB) |",
+                  "|---:|---:|---:|---:|"]
+        for fc, lim, rms, mar in zip(req["band_centres_hz"], req["limit_ug"], req["rms_ug"],
+                                     req["margin_db"], strict=True):
+            lines.append(f"| {fc:.3g} | {lim:.3g} | " + " / ".join(f"{v:.3g}" for v in rms)
+                         + f" | {min(mar):.1f} |")
         lines.append("")
     val = m.get("validation") or {}
+    rob = val.get("robustness") or {}
+    if rob:
+        lines += ["## Robustness over the rattle space", "",
+                  f"The continuous loop linearized (exact AD of the nonlinear plant) at rest "
+                  f"at ±{rob['translation_ft']:g} ft and ±{rob['rotation_rad']:g} rad on each "
+                  f"axis: largest Re λ {rob['max_real_part']:.4g} 1/s (at "
+                  f"{rob['worst_pose'][0]} {rob['worst_pose'][1]:+g}); at home "
+                  f"{rob['home']:.4g} 1/s.", ""]
     for key in ("dwell_margins", "broadband_margins"):
         if val.get(key):
             lines += [f"## Nonlinear validation: {key.replace('_', ' ')}", "", "```",

@@ -132,11 +132,13 @@ def plot_requirement(res: RequirementResult, path=None, stator: RequirementResul
 
 
 def iss_like_stator_acceleration(t, factor: float = 10.0, seed: int = 1,
-                                 rotation_length: float = 1.0) -> np.ndarray:
+                                 rotation_length: float = 10.0) -> np.ndarray:
     """Synthetic stator acceleration (N × 6: ft/s² and rad/s²) on uniform times ``t``.
 
     Band RMS ``factor`` × the requirement from 0.1 Hz up, falling as f² below 0.1 Hz; the
-    angular components have the same spectrum divided by ``rotation_length`` (ft)."""
+    angular components have the same spectrum divided by ``rotation_length`` (ft; default
+    10 ft, the scale of a station module — the module's bending, not a rigid spin, is what
+    rotates a rack's stator).  Random phases (``seed``), one record per component."""
     t = np.asarray(t, float)
     n = len(t)
     dt = float(np.mean(np.diff(t)))

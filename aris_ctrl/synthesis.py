@@ -137,7 +137,7 @@ def check_well_posed(dp: DesignPlant, method: str, need_regular: bool = True) ->
     n = A.shape[0]
     scale = max(1.0, float(np.abs(A).max()))
     for lam in np.linalg.eigvals(A):
-        if lam.real < -1e-9 * scale:
+        if lam.real < -1e-9 * max(1.0, abs(lam)):  # stable relative to its own magnitude
             continue
         M = A - lam * np.eye(n)
         if np.linalg.matrix_rank(np.hstack([M, B2]), tol=1e-9 * scale) < n:
@@ -302,15 +302,24 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
     info = {"solver": "slycot.sb10ad", "status": "ok", "gamma0": g, "gamma_optimal": gam,
             "rcond": [float(r) for r in out[9]]}
     if suboptimality > 1.0:
-        gam = gam * suboptimality
-        try:
-            out = sb10ad(P.nstates, P.ninputs, P.noutputs, dp.ncon, dp.nmeas, gam, P.A, P.B,
-                         P.C, P.D, job=4)
-        except Exception as exc:  # noqa: BLE001
-            raise SynthesisError(f"hinf (sb10ad): no central controller at gamma {gam:.6g}: "
-                                 f"{exc}", gamma=info["gamma_optimal"], status=str(exc),
+        # sb10ad's γ_opt is only as good as its bisection and rcond tests: when the central
+        # controller at s·γ_opt fails those tests, γ is raised 10 % at a time (5 times)
+        exc = None
+        for j in range(6):
+            g_try = gam * suboptimality * 1.1 ** j
+            try:
+                out = sb10ad(P.nstates, P.ninputs, P.noutputs, dp.ncon, dp.nmeas, g_try,
+                             P.A, P.B, P.C, P.D, job=4)
+                break
+            except Exception as e:  # noqa: BLE001
+                exc = e
+        else:
+            raise SynthesisError(f"hinf (sb10ad): no central controller between "
+                                 f"{gam * suboptimality:.6g} and {g_try:.6g}: {exc}",
+                                 gamma=info["gamma_optimal"], status=str(exc),
                                  method="hinf") from exc
-        info["suboptimality"] = suboptimality
+        gam = g_try
+        info["suboptimality"] = gam / info["gamma_optimal"]
     Ak, Bk, Ck, Dk = out[1], out[2], out[3], out[4]
     K = ct.ss(Ak, Bk, Ck, Dk)
     return _finish(dp, "hinf", K, gam, t0, info, "inf")

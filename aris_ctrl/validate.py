@@ -27,6 +27,7 @@ frequency over whole periods.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -35,8 +36,10 @@ import numpy as np
 from .design_plant import AXES, DesignPlant
 from .errors import ArisError
 
-__all__ = ["ClosedLoopRun", "ValidationResult", "closed_loop_matrices", "simulate_closed_loop",
-           "sine_dwell", "validate_design", "TRANSMISSION_LIMIT"]
+__all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "closed_loop_matrices",
+           "simulate_closed_loop", "sine_dwell", "measurement_noise", "pose_robustness",
+           "validate_design",
+           "TRANSMISSION_LIMIT"]
 
 TRANSMISSION_LIMIT = 0.05
 _STATOR = ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
@@ -74,9 +77,12 @@ class ValidationResult:
     margins: dict
     broadband: ClosedLoopRun | None = None
     broadband_margins: dict = field(default_factory=dict)
+    robustness: dict = field(default_factory=dict)
+    times_s: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        return {"freqs_hz": self.freqs_hz, "axes": list(AXES),
+        return {"freqs_hz": self.freqs_hz, "axes": list(AXES), "robustness": self.robustness,
+                "times_s": self.times_s,
                 "nonlinear_db": {k: (None if v is None else np.asarray(v).tolist())
                                  for k, v in self.transmissibility_db.items()},
                 "linear_db": {k: np.asarray(v).tolist() for k, v in self.linear_db.items()},
@@ -130,22 +136,97 @@ def _params(plant, k, c):
     return ca.DM(k), ca.DM(c), ca.DM([0.0, 0.0, 0.0]), 0.0
 
 
-def _loop_pieces(plant, dp, k, c):
-    n = plant.n_act
-    pk, pc, prd, pfr = _params(plant, k, c)
+class _Loop:
+    """The symbolic pieces of one plant + controller loop (built once, reused by every run).
 
-    def plant_terms(x, f, a_s):
+    ``compiled``: use :func:`aris_ctrl.codegen.compiled_plant` (C, no derivatives) — for the
+    sampled loop, which needs no Jacobian; the continuous loop's BDF needs exact ones."""
+
+    def __init__(self, plant, dp: DesignPlant, K, k=None, c=None, compiled: bool = False):
+        if compiled:
+            from .codegen import compiled_plant
+
+            plant = compiled_plant(plant)
+        self.plant, self.dp, self.K = plant, dp, K
+        self.n = plant.n_act
+        self.par = _params(plant, k, c)
+        self.Ak, self.Bk, self.Ck, self.Dk = (ca.DM(np.asarray(M, float))
+                                              for M in (K.A, K.B, K.C, K.D))
+        self.nk = int(np.asarray(K.A).shape[0])
+        self.N = 12 + self.nk + self.n
+        self.wc, self.kf = dp.actuators.omega, dp.actuators.force_per_ampere
+        self.sampled = K.dt not in (0, None)
+
+    def split(self, z):
+        nk = self.nk
+        return z[:12], z[12:12 + nk], z[12 + nk:]
+
+    def plant_terms(self, x, f, a_s):
+        """ẋ, the measurements y (heads' axes, gaps) and all the plant's outputs."""
         w = ca.vertcat(f, ca.MX.zeros(6), a_s)
-        xdot = plant.rhs(x, w, pk, pc, prd, pfr)
-        out = plant.outputs(x, w, pk, pc, prd, pfr)
-        y = ca.vertcat(out[9], out[10])  # accel (heads), gap
-        return xdot, y, out
-    return n, plant_terms
+        xdot = self.plant.rhs(x, w, *self.par)
+        out = self.plant.outputs(x, w, *self.par)
+        return xdot, ca.vertcat(out[9], out[10]), out
+
+    def command(self, xk, y):
+        return ca.mtimes(self.Ck, xk) + ca.mtimes(self.Dk, y)
+
+    def zdot(self, z, a_s):
+        """Continuous controller: the augmented state's rate."""
+        x, xk, f = self.split(z)
+        xdot, y, _ = self.plant_terms(x, f, a_s)
+        return ca.vertcat(xdot, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y),
+                          self.wc * (self.kf * self.command(xk, y) - f))
+
+    def zoh_step(self, z, t, a_fun, noise, substeps: int = 1):
+        """Sampled controller: one sample period (RK4 plant, exact coil lag, the
+        controller's difference equation on the noisy measurement)."""
+        h = float(self.K.dt)
+        x, xk, f = self.split(z)
+        _, y, _ = self.plant_terms(x, f, a_fun(t))
+        y = y + noise
+        f_inf = self.kf * self.command(xk, y)
+
+        def f_at(tau):  # exact coil response to the held command
+            return f_inf + (f - f_inf) * math.exp(-self.wc * tau)
+        xs, hs = x, h / substeps
+        for j in range(substeps):
+            t0 = j * hs
+            k1 = self.plant_terms(xs, f_at(t0), a_fun(t + t0))[0]
+            k2 = self.plant_terms(xs + hs / 2 * k1, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
+            k3 = self.plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
+            k4 = self.plant_terms(xs + hs * k3, f_at(t0 + hs), a_fun(t + t0 + hs))[0]
+            xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.vertcat(xs, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y), f_at(h))
+
+    def collect(self, t_grid, Z, a_fun) -> ClosedLoopRun:
+        if not np.all(np.isfinite(Z)):
+            raise ArisError("the closed-loop run produced non-finite values")
+        z = ca.MX.sym("z", self.N)
+        t = ca.MX.sym("t")
+        x, _, f = self.split(z)
+        a_s = a_fun(t)
+        _, _, out = self.plant_terms(x, f, a_s)
+        acc = out[8] + a_s  # absolute: relative twist rate + stator's (small angles)
+        tau = ca.mmin(ca.fabs(out[2]))
+        fn = ca.Function("collect", [z, t], [acc, out[10], f, tau, a_s])
+        A_, G_, F_, T_, S_ = (np.array(v) for v in fn.map(len(t_grid))(Z.T, t_grid.reshape(1, -1)))
+        return ClosedLoopRun(t=t_grid, z=Z, stator=S_.T, flotor_acc=A_.T, gaps=G_.T,
+                             forces=F_.T, min_transmission=float(T_.min()),
+                             sampled=self.sampled)
+
+
+def _stator_fun(stator, t_grid):
+    if callable(stator):
+        return stator
+    S = np.asarray(stator, float)
+    interp = ca.interpolant("stator", "linear", [t_grid], S.T.ravel(order="F"))
+    return lambda t: interp(ca.fmin(ca.fmax(t, t_grid[0]), t_grid[-1]))
 
 
 def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, k=None,
-                         c=None, substeps: int = 1, rtol: float = 1e-6,
-                         atol: float = 1e-10) -> ClosedLoopRun:
+                         c=None, substeps: int = 1, rtol: float = 1e-6, atol: float = 1e-10,
+                         noise=None, compiled: bool = True) -> ClosedLoopRun:
     """Run the nonlinear closed loop.
 
     Parameters
@@ -163,83 +244,99 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
     z0 : array, optional
         Initial augmented state (default: rest at home).
     k, c : joint stiffness and damping (default: the model's).
+    noise : array (N − 1, n_measurements), optional
+        Sampled loop: measurement noise added at each sample (heads' axes ft/s², gaps ft).
+    compiled : bool
+        Sampled loop: the plant as compiled C when a compiler exists.
     """
     t_grid = np.asarray(t_grid, float)
-    n, plant_terms = _loop_pieces(plant, dp, k, c)
-    Ak, Bk, Ck, Dk = (np.asarray(M, float) for M in (K.A, K.B, K.C, K.D))
-    nk = Ak.shape[0]
-    N = 12 + nk + n
-    z0 = np.zeros(N) if z0 is None else np.asarray(z0, float)
-    wc, kf = dp.actuators.omega, dp.actuators.force_per_ampere
-    if callable(stator):
-        a_fun = stator
-    else:
-        S = np.asarray(stator, float)
-        interp = ca.interpolant("stator", "linear", [t_grid], S.T.ravel(order="F"))
-
-        def a_fun(t):
-            return interp(ca.fmin(ca.fmax(t, t_grid[0]), t_grid[-1]))
     sampled = K.dt not in (0, None)
-    z = ca.MX.sym("z", N)
+    L = _Loop(plant, dp, K, k, c, compiled=compiled and sampled)
+    z0 = np.zeros(L.N) if z0 is None else np.asarray(z0, float)
+    a_fun = _stator_fun(stator, t_grid)
+    z = ca.MX.sym("z", L.N)
     t = ca.MX.sym("t")
-    x, xk, f = z[:12], z[12:12 + nk], z[12 + nk:]
     if not sampled:
-        a_s = a_fun(t)
-        xdot, y, _ = plant_terms(x, f, a_s)
-        i_cmd = ca.mtimes(ca.DM(Ck), xk) + ca.mtimes(ca.DM(Dk), y)
-        zdot = ca.vertcat(xdot, ca.mtimes(ca.DM(Ak), xk) + ca.mtimes(ca.DM(Bk), y),
-                          wc * (kf * i_cmd - f))
-        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10 ** 7}
-        F = ca.integrator("closed_loop", "cvodes", {"x": z, "t": t, "ode": zdot},
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10 ** 6}
+        F = ca.integrator("closed_loop", "cvodes", {"x": z, "t": t, "ode": L.zdot(z, a_fun(t))},
                           float(t_grid[0]), [float(v) for v in t_grid[1:]], opts)
         Z = np.hstack([z0.reshape(-1, 1), np.array(F(x0=z0)["xf"])]).T
     else:
         h = float(K.dt)
         if np.max(np.abs(np.diff(t_grid) - h)) > 1e-9 * max(1.0, h):
             raise ArisError("the sampled loop's output grid must be its sample times")
-        a_k = a_fun(t)
-        _, y, _ = plant_terms(x, f, a_k)
-        i_cmd = ca.mtimes(ca.DM(Ck), xk) + ca.mtimes(ca.DM(Dk), y)
-        xk_next = ca.mtimes(ca.DM(Ak), xk) + ca.mtimes(ca.DM(Bk), y)
-        f_inf = kf * i_cmd
-
-        def f_at(tau):  # exact coil response to the held command
-            return f_inf + (f - f_inf) * math.exp(-wc * tau) if isinstance(tau, float) else \
-                f_inf + (f - f_inf) * ca.exp(-wc * tau)
-        xs = x
-        hs = h / substeps
-        for j in range(substeps):
-            t0 = j * hs
-            k1 = plant_terms(xs, f_at(t0), a_fun(t + t0))[0]
-            k2 = plant_terms(xs + hs / 2 * k1, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
-            k3 = plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
-            k4 = plant_terms(xs + hs * k3, f_at(t0 + hs), a_fun(t + t0 + hs))[0]
-            xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("zoh_step", [z, t], [ca.vertcat(xs, xk_next, f_at(h))])
+        ny = len(dp.measurement_names)
+        nz = ca.MX.sym("noise", ny)
+        step = ca.Function("zoh_step", [z, t, nz], [L.zoh_step(z, t, a_fun, nz, substeps)])
         M = len(t_grid) - 1
-        acc = step.mapaccum("zoh_run", M)
-        Zs = np.array(acc(z0, t_grid[:-1].reshape(1, -1)))
+        Nn = np.zeros((M, ny)) if noise is None else np.asarray(noise, float)
+        Zs = np.array(step.mapaccum("zoh_run", M)(z0, t_grid[:-1].reshape(1, -1), Nn.T))
         Z = np.hstack([z0.reshape(-1, 1), Zs]).T
-    return _collect(plant, dp, K, t_grid, Z, a_fun, plant_terms, sampled)
+    return L.collect(t_grid, Z, a_fun)
 
 
-def _collect(plant, dp, K, t_grid, Z, a_fun, plant_terms, sampled) -> ClosedLoopRun:
-    nk = K.A.shape[0]
-    z = ca.MX.sym("z", Z.shape[1])
-    t = ca.MX.sym("t")
-    x, f = z[:12], z[12 + nk:]
-    a_s = a_fun(t)
-    _, y, out = plant_terms(x, f, a_s)
-    ud = out[8]
-    acc = ud + a_s  # absolute: relative twist rate + stator (H / F axes at small angles)
-    tau = ca.mmin(ca.fabs(out[2]))
-    fn = ca.Function("collect", [z, t], [acc, out[10], f, tau, a_s])
-    m = len(t_grid)
-    A_, G_, F_, T_, S_ = (np.array(v) for v in fn.map(m)(Z.T, t_grid.reshape(1, -1)))
-    if not np.all(np.isfinite(Z)):
-        raise ArisError("the closed-loop run produced non-finite values")
-    return ClosedLoopRun(t=t_grid, z=Z, stator=S_.T, flotor_acc=A_.T, gaps=G_.T, forces=F_.T,
-                         min_transmission=float(T_.min()), sampled=sampled)
+def measurement_noise(dp: DesignPlant, n_samples: int, dt: float, seed: int = 1) -> np.ndarray:
+    """White measurement noise at the design plant's densities, sampled every ``dt``
+    (std = density · √(1/(2 dt)) for a one-sided density): (n_samples, n_measurements)."""
+    n_heads = len(dp.sensors.accelerometer_noise)
+    dens = np.r_[np.repeat(np.asarray(dp.sensors.accelerometer_noise, float), 3),
+                 np.full(len(dp.measurement_names) - 3 * n_heads, dp.sensors.gap_noise)]
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((n_samples, len(dens))) * dens * math.sqrt(0.5 / dt)
+
+
+def pose_robustness(plant, dp: DesignPlant, Kc, *, k=None, c=None, translation: float = 0.02,
+                    rotation: float = 0.005) -> dict:
+    """Stability of the nonlinear loop linearized away from home.
+
+    The continuous loop's Jacobian ``∂ż/∂z`` (exact, CasADi AD of the nonlinear plant) at
+    rest at 12 poses — ±``translation`` (ft) along x, y, z and ±``rotation`` (rad) about
+    roll, pitch, yaw — where the linkages' geometry, and so the plant, differ from the
+    design model.  A controller that only works at home (one that cancels the umbilicals'
+    stiffness, say) shows up here as a positive real part.
+
+    Returns
+    -------
+    dict
+        ``max_real_part`` (1/s, worst over the poses), ``worst_pose`` (axis and offset),
+        ``per_pose`` (list of ``[axis, offset, max real part]``), ``home`` (at home).
+    """
+    L = _Loop(plant, dp, Kc, k, c)
+    z = ca.MX.sym("z", L.N)
+    J = ca.Function("loop_jacobian", [z], [ca.jacobian(L.zdot(z, ca.DM.zeros(6)), z)])
+
+    def worst(z0):
+        return float(np.linalg.eigvals(np.array(J(z0))).real.max())
+    per = []
+    for a in range(6):
+        for sgn in (-1.0, 1.0):
+            z0 = np.zeros(L.N)
+            z0[a] = sgn * (translation if a < 3 else rotation)
+            per.append([AXES[a], float(z0[a]), worst(z0)])
+    w = max(per, key=lambda r: r[2])
+    return {"max_real_part": w[2], "worst_pose": w[:2], "per_pose": per,
+            "home": worst(np.zeros(L.N)), "translation_ft": translation,
+            "rotation_rad": rotation}
+
+
+def inertial_start(t, stator) -> np.ndarray:
+    """The rack's starting state (12: pose, twist relative to the stator) for a stator
+    acceleration record: the rack at rest in inertial space while the stator moves, i.e.
+    minus the stator's own velocity and displacement at ``t[0]`` — both integrated from the
+    record with their means removed, so that the station has no net drift.  Starting the rack at rest *relative* to the stator instead gives it the
+    record's arbitrary initial velocity, a steady drift across the rattle space."""
+    from scipy.integrate import cumulative_trapezoid
+
+    t = np.asarray(t, float)
+    a = np.asarray(stator, float)
+    vel = cumulative_trapezoid(a, t, axis=0, initial=0.0)
+    vel -= vel.mean(axis=0)
+    disp = cumulative_trapezoid(vel, t, axis=0, initial=0.0)
+    disp -= disp.mean(axis=0)
+    x0 = np.zeros(12)
+    x0[:6] = -disp[0]
+    x0[6:] = -vel[0]
+    return x0
 
 
 # --------------------------------------------------------------------------- sine dwell
@@ -257,96 +354,215 @@ def dwell_amplitude(f_hz: float, axis: int, amplitude_ft: float) -> float:
     return min(amplitude_ft * (2 * math.pi * f_hz) ** 2, 1.0)
 
 
+def _tustin_state(Kc, Kd, xc, y0):
+    """The state of ``Kd`` (Kc by Tustin, as :func:`aris_ctrl.synthesis.discretize`) that
+    matches ``Kc``'s state ``xc`` with input ``y0``: ``x_d = (I − A h/2) x_c − (h/2) B y0``;
+    None when ``Kd`` is not ``Kc``'s Tustin realization."""
+    h = float(Kd.dt)
+    A, B = np.asarray(Kc.A), np.asarray(Kc.B)
+    ima = np.eye(A.shape[0]) - 0.5 * h * A
+    if A.shape != np.asarray(Kd.A).shape or not np.allclose(
+            np.linalg.solve(ima, np.eye(A.shape[0]) + 0.5 * h * A), Kd.A, rtol=1e-9, atol=1e-12):
+        return None
+    return ima @ xc - 0.5 * h * B @ y0
+
+
+class DwellRunner:
+    """Sine dwells of one controller on the nonlinear loop, from one integrator.
+
+    The loop is built once, with the dwell's frequency and stator amplitudes as parameters
+    and time counted in periods (continuous controller: one CVODES integrator; sampled: one
+    zero-order-hold step, mapped over the samples), so each further dwell costs only its
+    integration.  Every dwell starts in the linear loop's periodic steady state (the sampled
+    controller's state from the continuous one through the Tustin relation) and is measured
+    over its last whole period.
+
+    Parameters
+    ----------
+    plant, dp : the nonlinear plant and the design plant.
+    K : control.StateSpace
+        Physical controller, continuous or discrete.
+    Kc : control.StateSpace, optional
+        The continuous controller ``K`` was sampled from (for the starting state); default K.
+    periods : float
+        Length of each dwell, in periods (≥ 2: one to settle, one to measure).
+    points_per_period : int
+        Output points per period (continuous loop).
+    """
+
+    def __init__(self, plant, dp, K, *, Kc=None, periods: float = 2.0,
+                 points_per_period: int = 64, k=None, c=None):
+        self.dp, self.K = dp, K
+        self.Kc = Kc if Kc is not None else K
+        self.periods = float(periods)
+        self.sampled = K.dt not in (0, None)
+        self.L = _Loop(plant, dp, K, k, c, compiled=self.sampled)
+        L = self.L
+        z = ca.MX.sym("z", L.N)
+        p = ca.MX.sym("p", 7)  # [f (Hz), stator amplitudes (6)]
+        tau = ca.MX.sym("tau")  # periods
+        self._p = p
+        if not self.sampled:
+            a_s = p[1:] * ca.sin(2 * math.pi * tau)
+            ode = L.zdot(z, a_s) / p[0]
+            npts = int(round(self.periods * points_per_period))
+            self.tau = np.linspace(0.0, self.periods, npts + 1)
+            self._F = ca.integrator("dwell", "cvodes", {"x": z, "p": p, "t": tau, "ode": ode},
+                                    0.0, [float(v) for v in self.tau[1:]],
+                                    {"abstol": 1e-10, "reltol": 1e-7, "max_num_steps": 10 ** 6})
+        else:
+            t = ca.MX.sym("t")
+            ny = len(dp.measurement_names)
+
+            def a_fun(tt):
+                return p[1:] * ca.sin(2 * math.pi * p[0] * tt)
+            self._step = ca.Function("dwell_step", [z, t, p], [
+                L.zoh_step(z, t, a_fun, ca.DM.zeros(ny))])
+            self._maps = {}
+
+    def __call__(self, f_hz: float, axis: int, amp: float) -> tuple[complex, ClosedLoopRun]:
+        """Measured ``T_axis,axis(f)`` (complex) and the run, for the stator acceleration
+        ``amp · sin(2π f t)`` on ``axis`` (0–5: x, y, z, roll, pitch, yaw)."""
+        omega = 2 * math.pi * f_hz
+        av = np.zeros(6)
+        av[axis] = amp
+        pv = np.r_[f_hz, av]
+        zc = _steady_state(self.dp, self.Kc, axis, amp, omega)
+        L = self.L
+        if not self.sampled:
+            z0 = zc
+            Z = np.hstack([z0.reshape(-1, 1), np.array(self._F(x0=z0, p=pv)["xf"])]).T
+            t_grid = self.tau / f_hz
+        else:
+            h = float(self.K.dt)
+            nkc = int(np.asarray(self.Kc.A).shape[0])
+            G = self.dp.linear
+            outs, ins = list(G.output_labels), list(G.input_labels)
+            mi = [outs.index(m) for m in self.dp.measurement_names]
+            fi = [ins.index(f"f_act{j + 1}") for j in range(L.n)]
+            y0 = G.C[mi] @ zc[:12] + G.D[np.ix_(mi, fi)] @ zc[12 + nkc:]
+            xk = _tustin_state(self.Kc, self.K, zc[12:12 + nkc], y0)
+            xk = np.zeros(L.nk) if xk is None else xk
+            z0 = np.concatenate([zc[:12], xk, zc[12 + nkc:]])
+            M = max(int(round(self.periods / f_hz / h)), 8)
+            if M not in self._maps:
+                self._maps[M] = self._step.mapaccum("dwell_run", M)
+            t_grid = np.arange(M + 1) * h
+            Zs = np.array(self._maps[M](z0, t_grid[:-1].reshape(1, -1), pv))
+            Z = np.hstack([z0.reshape(-1, 1), Zs]).T
+
+        def stator(t):
+            return ca.DM(av) * ca.sin(omega * t)
+        run = L.collect(t_grid, Z, stator)
+        T = 1.0 / f_hz
+        sel = run.t >= run.t[-1] - T - 1e-9 * T  # the last whole period
+        tt, yy = run.t[sel], run.flotor_acc[sel, axis]
+        e = np.exp(-1j * omega * tt)
+        w = np.ones_like(tt)
+        w[0] = w[-1] = 0.5  # trapezoid over a whole period
+        Y = 2 * np.sum(w * yy * e) / np.sum(w)
+        U = 2 * np.sum(w * amp * np.sin(omega * tt) * e) / np.sum(w)
+        return Y / U, run
+
+
 def sine_dwell(plant, dp, K, f_hz: float, axis: int, *, amplitude_ft: float = 0.005,
                periods: float = 2.0, points_per_period: int = 64, k=None, c=None,
                Kc=None) -> tuple[complex, ClosedLoopRun]:
-    """Measured transmissibility ``T_axis,axis(f)`` (complex) and the run.
-
-    ``K`` continuous or discrete; ``Kc`` (continuous) gives the starting state for a
-    discrete ``K`` (default: K itself when continuous)."""
-    omega = 2 * math.pi * f_hz
-    amp = dwell_amplitude(f_hz, axis, amplitude_ft)
-    sampled = K.dt not in (0, None)
-    Kss = Kc if Kc is not None else K
-    z0 = _steady_state(dp, Kss, axis, amp, omega) if not sampled else None
-    if sampled:
-        h = float(K.dt)
-        steps = max(int(round(periods / f_hz / h)), 8)
-        t_grid = np.arange(steps + 1) * h
-        zc = _steady_state(dp, Kss, axis, amp, omega)
-        # map the continuous controller's state to the discrete one is not possible in
-        # general: start the plant and coils in steady state, the controller at rest
-        nk = K.A.shape[0]
-        nkc = Kss.A.shape[0]
-        z0 = np.concatenate([zc[:12], np.zeros(nk), zc[12 + nkc:]])
-    else:
-        npts = int(round(periods * points_per_period))
-        t_grid = np.linspace(0.0, periods / f_hz, npts + 1)
-
-    def stator(t):
-        return ca.vertcat(*[amp * ca.sin(omega * t) if j == axis else 0 for j in range(6)])
-    run = simulate_closed_loop(plant, dp, K, t_grid, stator, z0, k=k, c=c)
-    # project on the dwell frequency over the last whole period(s)
-    T = 1.0 / f_hz
-    sel = run.t >= run.t[-1] - math.floor((run.t[-1] - run.t[0]) / T + 1e-9) * T / (
-        2 if sampled else 1) - 1e-12
-    tt = run.t[sel]
-    yy = run.flotor_acc[sel, axis]
-    e = np.exp(-1j * omega * tt)
-    w = np.ones_like(tt)
-    w[0] = w[-1] = 0.5  # trapezoid over whole periods
-    Y = 2 * np.sum(w * yy * e) / np.sum(w)
-    U = 2 * np.sum(w * amp * np.sin(omega * tt) * e) / np.sum(w)
-    return Y / U, run
+    """Measured transmissibility ``T_axis,axis(f)`` (complex) and the run, for one dwell
+    (:class:`DwellRunner`; ``Kc`` gives the starting state of a discrete ``K``)."""
+    runner = DwellRunner(plant, dp, K, Kc=Kc, periods=periods,
+                         points_per_period=points_per_period, k=k, c=c)
+    return runner(f_hz, axis, dwell_amplitude(f_hz, axis, amplitude_ft))
 
 
 # --------------------------------------------------------------------------- the job
 def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
-                    axes=range(6), max_dwell_s: float = 100.0) -> ValidationResult:
-    """Sine dwells (continuous loop at every frequency, at most ``max_dwell_s`` long — it
-    starts in the linear loop's steady state, so one period is enough; sampled loop at those
-    ≥ 1 Hz, whose dwell is short) and a broadband ISS-like run of the sampled loop at the
-    controller's rate (a tabulated input every few ms makes the variable-step integrator
-    crawl; the fixed-step zero-order-hold loop does not mind)."""
+                    axes=range(6), progress=None) -> ValidationResult:
+    """Validate one design on the nonlinear plant.
+
+    * Sine dwells on every axis at the design file's frequencies: the continuous loop at
+      every frequency (two periods, from the linear steady state), the sampled loop at those
+      ≥ 1 Hz (four periods; below, a dwell is 10⁵ samples and the continuous loop already
+      shows the plant's nonlinearity).
+    * A broadband run of the sampled loop at the controller's rate: the ISS-like stator
+      acceleration (or the design's tabulated series) and the sensors' noise.
+
+    Parameters
+    ----------
+    plant : ArisPlant
+    dp : DesignPlant
+    Kc, Kd : control.StateSpace
+        The physical controller, continuous and sampled.
+    spec : DesignSpec
+        For ``[validation]`` and ``[limits]``.
+    k, c : joint stiffness and damping (default: the model's).
+    axes : iterable of int
+        The axes to dwell on.
+    progress : callable, optional
+        Called as ``progress(label)`` after each run (a progress bar's update).
+
+    Returns
+    -------
+    ValidationResult
+    """
     from .requirements import iss_like_stator_acceleration
 
     v = spec.validation
     freqs = list(v.frequencies_hz)
+    t0 = time.perf_counter()
+    robustness = pose_robustness(plant, dp, Kc, k=k, c=c, translation=v.amplitude_ft * 4,
+                                 rotation=v.amplitude_ft * 2)
+    if progress is not None:
+        progress("robustness over the rattle space")
+    t1 = time.perf_counter()
     Tn = np.full((len(freqs), 6), np.nan)
     Ts = np.full((len(freqs), 6), np.nan) if v.sampled else None
     margins = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
+    cont = DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods), k=k, c=c)
+    samp = DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods), k=k,
+                       c=c) if v.sampled else None
     for i, fz in enumerate(freqs):
-        periods = max(1.0, min(v.periods, max_dwell_s * fz))  # one period at 0.01 Hz
         for a in axes:
-            Tc, run = sine_dwell(plant, dp, Kc, fz, a, amplitude_ft=v.amplitude_ft,
-                                 periods=periods, k=k, c=c)
-            Tn[i, a] = 20 * math.log10(abs(Tc))
+            amp = dwell_amplitude(fz, a, v.amplitude_ft)
+            T, run = cont(fz, a, amp)
+            Tn[i, a] = 20 * math.log10(abs(T))
             _merge(margins, run)
-            if Ts is not None and fz >= 1.0:
-                Td, run = sine_dwell(plant, dp, Kd, fz, a, amplitude_ft=v.amplitude_ft,
-                                     periods=max(v.periods, 4.0), k=k, c=c, Kc=Kc)
-                Ts[i, a] = 20 * math.log10(abs(Td))
+            if samp is not None and fz >= 1.0:
+                T, run = samp(fz, a, amp)
+                Ts[i, a] = 20 * math.log10(abs(T))
                 _merge(margins, run)
+            if progress is not None:
+                progress(f"dwell {fz:g} Hz {AXES[a]}")
     lin_c = 20 * np.log10(dp.transmissibility(Kc, freqs))
     lin_d = 20 * np.log10(dp.transmissibility(Kd, freqs))
     margins = _finish_margins(margins, spec)
     res = ValidationResult(freqs_hz=freqs,
                            transmissibility_db={"continuous": Tn, "sampled": Ts},
-                           linear_db={"continuous": lin_c, "sampled": lin_d}, margins=margins)
+                           linear_db={"continuous": lin_c, "sampled": lin_d}, margins=margins,
+                           robustness=robustness)
+    t2 = time.perf_counter()
+    res.times_s = {"robustness": t1 - t0, "dwells": t2 - t1}
     if v.duration_s > 0:
-        fs = 1.0 / float(Kd.dt)
-        t = np.arange(int(round(v.duration_s * fs)) + 1) / fs
+        h = float(Kd.dt)
+        t = np.arange(int(round(v.duration_s / h)) + 1) * h
         if v.spectrum == "iss":
             S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
         else:
             from .requirements import load_stator_series
 
             S = load_stator_series(v.spectrum, t)
-        run = simulate_closed_loop(plant, dp, Kd, t, S, k=k, c=c)
+        noise = measurement_noise(dp, len(t) - 1, h, seed=v.seed + 1)
+        z0 = np.zeros(12 + np.asarray(Kd.A).shape[0] + dp.n_act)
+        z0[:12] = inertial_start(t, S)
+        run = simulate_closed_loop(plant, dp, Kd, t, S, z0, k=k, c=c, noise=noise)
         res.broadband = run
         m = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
         _merge(m, run)
         res.broadband_margins = _finish_margins(m, spec)
+        res.times_s["broadband"] = time.perf_counter() - t2
+        res.times_s["broadband_simulated_s"] = float(t[-1])
+        if progress is not None:
+            progress("broadband")
     return res
 
 

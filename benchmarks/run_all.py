@@ -343,8 +343,7 @@ DESIGN = "hinf_default.toml"  # the design whose plant, controller and validatio
 def _design_setup():
     """As ``aris_ctrl.gains.run_design`` does: the design file's model, plant, linearization
     and design plant (timed as ``setup_s``)."""
-    from aris_ctrl.design_plant import build_design_plant
-    from aris_ctrl.designfile import design_model, designs_dir, load_design
+    from aris_ctrl.designfile import design_model, design_plant, designs_dir, load_design
     from aris_ctrl.linearize import linearize
     from aris_ctrl.plant import build_plant
 
@@ -355,8 +354,7 @@ def _design_setup():
     k = np.concatenate([lk.stiffness for lk in model.linkages])
     c = np.concatenate([lk.damping for lk in model.linkages])
     G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
-    dp = build_design_plant(G, model, spec.actuators, spec.sensors, spec.disturbance,
-                            spec.weights, info={})
+    dp = design_plant(spec, G, model, info={})
     return {"spec": spec, "model": model, "plant": plant, "k": k, "c": c, "dp": dp,
             "setup_s": time.perf_counter() - t0}
 

@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from aris_ctrl import synthesis as syn
-from aris_ctrl.design_plant import build_design_plant
-from aris_ctrl.designfile import designs_dir, load_design
-from aris_ctrl.gains import GainFileExistsError, read_gain_file, write_gain_files
+from aris_ctrl.designfile import design_plant, designs_dir, load_design
+from aris_ctrl.gains import GainFileExistsError, method_options, read_gain_file, write_gain_files
 from aris_ctrl.validate import closed_loop_matrices, simulate_closed_loop, sine_dwell
 
 K_LOW = 0.001
@@ -22,9 +21,8 @@ def design(nominal_plant, nominal_model):
 
     spec = load_design(designs_dir() / "hinf_default.toml")
     G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
-    dp = build_design_plant(G, nominal_model, spec.actuators, spec.sensors, spec.disturbance,
-                            spec.weights)
-    res = syn.hinf(dp, **spec.synthesis)
+    dp = design_plant(spec, G, nominal_model)
+    res = syn.hinf(dp, **method_options("hinf", spec.synthesis))
     Kc = dp.to_physical(res.controller)
     Kd = syn.discretize(Kc, spec.sample_time)
     return spec, dp, Kc, Kd
@@ -53,9 +51,11 @@ def test_rest_stays_at_rest(nominal_plant, design):
 @pytest.mark.parametrize("axis", [0, 3])
 def test_nonlinear_dwell_matches_linear_at_1hz(nominal_plant, design, axis):
     """Continuous loop, 1 Hz dwell: the nonlinear transmissibility is the linear one
-    within 0.5 dB (the dwell's relative motion is small)."""
+    within 0.5 dB when the dwell's relative motion is small (0.5 mft; at −70 dB in roll, the
+    plant's quadratic terms at 5 mft already move the measurement by several dB)."""
     _, dp, Kc, _ = design
-    T, run = sine_dwell(nominal_plant, dp, Kc, 1.0, axis, periods=2.0, k=K_LOW)
+    T, run = sine_dwell(nominal_plant, dp, Kc, 1.0, axis, periods=2.0, k=K_LOW,
+                        amplitude_ft=5e-4)
     lin = dp.transmissibility(Kc, [1.0])[0, axis]
     assert abs(20 * np.log10(abs(T)) - 20 * np.log10(lin)) < 0.5
     assert 20 * np.log10(abs(T)) < -50
@@ -113,3 +113,87 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     with pytest.raises(GainFileExistsError):
         run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
                    plant=nominal_plant)
+
+
+def test_dwell_runner_one_loop_many_dwells(nominal_plant, design):
+    """One DwellRunner (one integrator) serves dwells at several frequencies and axes; each
+    matches the linear loop where the isolation is moderate."""
+    from aris_ctrl.validate import DwellRunner, dwell_amplitude
+
+    _, dp, Kc, _ = design
+    runner = DwellRunner(nominal_plant, dp, Kc, k=K_LOW)
+    for f, axis in ((0.1, 0), (0.1, 4), (0.01, 2)):
+        T, run = runner(f, axis, dwell_amplitude(f, axis, 0.005))
+        lin = 20 * np.log10(dp.transmissibility(Kc, [f])[0, axis])
+        assert abs(20 * np.log10(abs(T)) - lin) < 0.5, (f, axis)
+        assert run.t[-1] == pytest.approx(2.0 / f)
+
+
+def test_inertial_start_of_a_sine_record():
+    """For a = A sin(ωt) over whole periods the rack starts at minus the stator's periodic
+    motion: relative velocity A/ω (the stator's is −A/ω cos ωt), displacement 0."""
+    from aris_ctrl.validate import inertial_start
+
+    A, w = 0.3, 2 * math.pi * 0.5
+    t = np.linspace(0.0, 20.0, 20001)
+    S = np.zeros((len(t), 6))
+    S[:, 1] = A * np.sin(w * t)
+    x0 = inertial_start(t, S)
+    assert x0[7] == pytest.approx(A / w, rel=1e-3)
+    assert abs(x0[1]) < 1e-2 * A / w ** 2 and np.abs(np.delete(x0, [1, 7])).max() == 0
+
+
+def test_pose_robustness_tells_a_robust_design_from_a_fragile_one(nominal_plant,
+                                                                  nominal_model, design):
+    """The shipped design stays stable linearized across the rattle space; the same weights
+    without the input-uncertainty channel give a controller that cancels the umbilicals'
+    stiffness and is unstable a few millimetres off home."""
+    import dataclasses
+
+    from aris_ctrl.design_plant import build_design_plant
+    from aris_ctrl.linearize import linearize
+    from aris_ctrl.validate import pose_robustness
+
+    spec, dp, Kc, _ = design
+    rob = pose_robustness(nominal_plant, dp, Kc, k=K_LOW, translation=0.02, rotation=0.01)
+    assert rob["home"] < 0 and rob["max_real_part"] < 0 and len(rob["per_pose"]) == 12
+    w = dataclasses.replace(spec.weights, input_uncertainty=(0.0, 0.0))
+    G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
+    dp0 = build_design_plant(G, nominal_model, spec.actuators, spec.sensors,
+                             spec.disturbance, w, delay=spec.sample_time)
+    K0 = dp0.to_physical(syn.hinf(dp0, **method_options("hinf", spec.synthesis)).controller)
+    rob0 = pose_robustness(nominal_plant, dp0, K0, k=K_LOW, translation=0.02, rotation=0.01)
+    assert rob0["home"] < 0 < rob0["max_real_part"]
+
+
+def test_validate_design_end_to_end(nominal_plant, design):
+    """validate_design on two frequencies and two axes with a 5-s broadband run: the
+    nonlinear dwells agree with the linear loop at 0.1 Hz, the targets hold, the broadband
+    run (ISS-like stator, sensor noise, sampled loop) stays inside the rattle space and the
+    force limit, and the robustness check is in the result."""
+    import dataclasses
+
+    from aris_ctrl.requirements import check_requirement
+    from aris_ctrl.validate import validate_design
+
+    spec, dp, Kc, Kd = design
+    v = dataclasses.replace(spec.validation, frequencies_hz=(0.1, 10.0), duration_s=5.0)
+    sp = dataclasses.replace(spec, validation=v)
+    labels = []
+    res = validate_design(nominal_plant, dp, Kc, Kd, sp, k=K_LOW, axes=(0, 3),
+                          progress=labels.append)
+    assert labels[0].startswith("robustness") and labels[-1] == "broadband"
+    Tn, Ts = res.transmissibility_db["continuous"], res.transmissibility_db["sampled"]
+    lin = res.linear_db["continuous"]
+    assert np.all(np.abs(Tn[0, [0, 3]] - lin[0, [0, 3]]) < 1.0)
+    assert np.all(Tn[0, [0, 3]] < -20) and np.all(Tn[1, [0, 3]] < -60)
+    assert np.all(Ts[1, [0, 3]] < -60) and np.isnan(Ts[0, 0])  # sampled dwells ≥ 1 Hz only
+    bb = res.broadband
+    assert bb.sampled and np.all(np.isfinite(bb.flotor_acc))
+    m = res.broadband_margins
+    assert 0 < m["rattle_margin"] < 1 and 0 < m["force_margin"] < 1 and not m["full_extension"]
+    assert res.robustness["max_real_part"] < 0
+    req = check_requirement(bb.t, bb.flotor_acc)
+    assert req.margin_db.shape[1] == 3 and np.isfinite(req.worst_margin_db)
+    s = res.summary()
+    assert s["robustness"] and s["times_s"]["broadband_simulated_s"] == pytest.approx(5.0)

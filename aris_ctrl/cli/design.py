@@ -105,15 +105,22 @@ def _run_job(design, out_dir, force, validate, quiet):
     from ..gains import run_design
 
     spec = load_design(design)
-    prog = _Progress(quiet, 2)
+    do_val = spec.validation.enabled if validate is None else validate
+    n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
+    prog = _Progress(quiet, 2 + n_val)
     t0 = time.perf_counter()
+
+    def advance(label):
+        prog.step(f"nonlinear validation: {label}")
+        prog.done()
     try:
         prog.step("model: build or load from cache")
         model = design_model(spec)
         plant = load_or_build(model)
         prog.done()
-        prog.step("synthesis, nonlinear validation, gain files")
-        rep = run_design(design, out_dir, force=force, validate=validate, plant=plant)
+        prog.step("synthesis" + (", then the nonlinear validation" if do_val else ""))
+        rep = run_design(design, out_dir, force=force, validate=validate, plant=plant,
+                         progress=advance)
         prog.done()
     finally:
         prog.close()
