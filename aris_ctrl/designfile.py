@@ -50,7 +50,8 @@ from pathlib import Path
 from .design_plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
 from .errors import DesignFileError
 
-__all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir"]
+__all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
+           "design_plant"]
 
 #: Synthesis methods a design file may name (see :mod:`aris_ctrl.synthesis`).
 METHODS = ("lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state")

@@ -26,10 +26,11 @@ def _fmt(v, nd=1):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def _nonlinear(merits: dict):
-    """Nonlinear-loop transmissibility (dB), frequencies × axes, or None."""
+def _nonlinear(merits: dict, loop: str = "continuous"):
+    """Nonlinear-loop transmissibility (dB), frequencies × axes, or None (``loop``:
+    ``continuous`` or ``sampled`` controller)."""
     nl = (merits.get("validation") or {}).get("nonlinear_db") or {}
-    v = nl.get("continuous")
+    v = nl.get(loop)
     return None if v is None else [[np.nan if x is None else x for x in row] for row in v]
 
 
@@ -94,18 +95,20 @@ def failed_checks(merits: dict) -> list[str]:
     return out
 
 
-def _transmissibility_table(merits: dict) -> list[str]:
+def _transmissibility_table(merits: dict, loop: str = "continuous") -> list[str]:
+    """Markdown rows: per axis and frequency, ``linear / nonlinear`` (dB) for the
+    continuous or the sampled controller."""
     lin = merits["transmissibility_linear_db"]
     freqs, axes = lin["freqs_hz"], lin["axes"]
-    nonlin = _nonlinear(merits)
+    lin_v = lin["continuous" if loop == "continuous" else "discrete"]
+    nonlin = _nonlinear(merits, loop)
     lines = ["| axis | " + " | ".join(f"{f:g} Hz" for f in freqs) + " |",
              "|---|" + "---:|" * len(freqs)]
     for j, ax in enumerate(axes):
         cells = []
         for i in range(len(freqs)):
-            lv = lin["discrete"][i][j]
             nv = None if nonlin is None else nonlin[i][j]
-            cells.append(f"{_fmt(lv)} / {_fmt(nv)}")
+            cells.append(f"{_fmt(lin_v[i][j])} / {_fmt(nv)}")
         lines.append(f"| {ax} | " + " | ".join(cells) + " |")
     return lines
 
@@ -181,8 +184,12 @@ def _summary(m: dict, pngs: list[str]) -> str:
         lines += ["## Stability margins", "", "| margin | value |", "|---|---:|"]
         lines += [f"| {k} | {v:.4g} |" for k, v in mg.items() if isinstance(v, int | float)]
         lines.append("")
-    lines += ["## Transmissibility (dB): linear / nonlinear", ""]
-    lines += _transmissibility_table(m)
+    lines += ["## Transmissibility (dB): linear / nonlinear", "",
+              "Continuous controller (nonlinear: sine dwells on the nonlinear plant):", ""]
+    lines += _transmissibility_table(m, "continuous")
+    lines += ["", "Sampled controller behind a zero-order hold (nonlinear dwells at ≥ 1 Hz):",
+              ""]
+    lines += _transmissibility_table(m, "sampled")
     lines.append("")
     lines += ["## Isolation targets", "", "| frequency | axis | dB | limit | from | met |",
               "|---:|---|---:|---:|---|---|"]

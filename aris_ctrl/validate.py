@@ -5,23 +5,22 @@ forces)]``.  The measurements come from the nonlinear plant's own outputs (``acc
 heads' absolute acceleration, ``gap``: the coil gaps), the controller is a set of constant
 matrices inside the CasADi graph, and each coil is a first-order lag to its force.
 
-* **Continuous controller** — one CVODES call (BDF, Newton; the controller's fast poles make
-  the loop stiff) returns the whole output grid.
-* **Sampled controller** — zero-order hold: one sample period per step, the plant integrated by
-  ``substeps`` RK4 steps with the coil forces exact (exponential response to the held
-  command), the controller's difference equation, all in one ``Function.mapaccum`` over the
-  samples: still no Python per step.
+* **Continuous controller** — one CVODES integrator (BDF, Newton with the exact Jacobian;
+  the controller's fast poles make the loop stiff).
+* **Sampled controller** — zero-order hold: one sample period per step, the plant integrated
+  by RK4 with the coil forces exact (exponential response to the held command), the
+  controller's difference equation on the (optionally noisy) measurements, all in one
+  ``Function.mapaccum`` over the samples; the plant is compiled C when a compiler exists.
 
-The stator disturbance enters as the plant inputs ``as_x … als_z``: a sine dwell on one axis,
-or a tabulated series (``casadi.interpolant``) — from a file or synthetic ISS-like
-(:func:`aris_ctrl.requirements.iss_like_stator_acceleration`).  Each run reports the
-rattle-space margin (largest gap vs the limit), the coil forces vs their limit, and the
-smallest linkage transmission ``cos Q2 cos Q3`` (full extension at 0; flagged below 0.05).
-
-Transmissibility (stator → flotor acceleration, per axis) is measured by sine dwell: the
-run starts from the linear loop's periodic steady state (so no slow transient), and the
-flotor's acceleration (the plant's ``udot`` plus the stator's) is projected on the dwell
-frequency over whole periods.
+:class:`DwellRunner` measures transmissibility (stator → flotor acceleration, per axis) by
+sine dwells from one loop built once, with frequency and amplitude as parameters; each dwell
+starts in the linear loop's periodic steady state and is projected on its frequency over
+its last period.  :func:`validate_design` adds a broadband run (an ISS-like or tabulated
+stator acceleration, sensor noise, the rack starting at rest in inertial space:
+:func:`inertial_start`) and :func:`pose_robustness`, the loop's stability linearized across
+the rattle space.  Every run reports the rattle-space margin (largest gap vs the limit), the
+coil forces vs their limit, and the smallest linkage transmission ``cos Q2 cos Q3`` (full
+extension at 0; flagged below 0.05).
 """
 
 from __future__ import annotations
@@ -323,8 +322,9 @@ def inertial_start(t, stator) -> np.ndarray:
     """The rack's starting state (12: pose, twist relative to the stator) for a stator
     acceleration record: the rack at rest in inertial space while the stator moves, i.e.
     minus the stator's own velocity and displacement at ``t[0]`` — both integrated from the
-    record with their means removed, so that the station has no net drift.  Starting the rack at rest *relative* to the stator instead gives it the
-    record's arbitrary initial velocity, a steady drift across the rattle space."""
+    record with their means removed, so that the station has no net drift.  Starting the
+    rack at rest *relative* to the stator instead gives it the record's arbitrary initial
+    velocity, a steady drift across the rattle space."""
     from scipy.integrate import cumulative_trapezoid
 
     t = np.asarray(t, float)

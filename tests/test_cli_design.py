@@ -50,11 +50,30 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     assert "lqr_default" in (job / "rep" / "summary.md").read_text()
 
 
-def test_bad_design_file_exits_2_naming_file_and_key(job, capsys):
-    bad = job / "designs" / "bad.toml"
+BAD = [  # (replace this, with that) in lqr_default.toml → the table and key named
+    ('method = "lqg"', 'method = "magic"', "method"),
+    ("sample_rate_hz = 1000.0", "sample_rate_hz = -5.0", "sample_rate_hz"),
+    ('model = "../models/aris_nominal.toml"', 'model = "../models/none.toml"', "model"),
+    ("force_per_ampere = 0.5", "force_per_ampere = 'half'", "force_per_ampere"),
+    ("bandwidth_hz = 300.0", "bandwidth_hz = 0.0", "bandwidth_hz"),
+    ("order = 2", "order = 1.5", "order"),
+    ("dc_gain = 0.5", "dc_gain = 5000.0", "dc_gain"),
+    ("rotation = 0.1", "rotation = -0.1", "rotation"),
+    ("rattle_space = 0.04", "rattle_space = 0", "rattle_space"),
+    ("frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]", "frequencies_hz = []", "frequencies_hz"),
+    ("[limits]", "[limits]\ncolour = 1", "colour"),
+    ("delay_samples = 1.0", "delay_samples = -1.0", "delay_samples"),
+]
+
+
+@pytest.mark.parametrize("old, new, key", BAD, ids=[b[2] for b in BAD])
+def test_bad_design_file_exits_2_naming_file_and_key(job, capsys, old, new, key):
+    """Each fault: exit 2, one line naming the file and the key, and nothing written."""
+    bad = job / "designs" / f"bad_{key}.toml"
     text = (DESIGNS / "lqr_default.toml").read_text()
-    assert 'method = "lqg"' in text
-    bad.write_text(text.replace('method = "lqg"', 'method = "magic"'))
+    assert old in text
+    bad.write_text(text.replace(old, new, 1))
     assert main(["design", str(bad), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "bad.toml" in err and "method" in err
+    assert bad.name in err and repr(key)[1:-1] in err, err
+    assert not (job / "designs" / "out" / f"{bad.stem}.npz").exists()
