@@ -8,7 +8,14 @@ The pipeline, stage by stage (each module imports only from those above it):
 ``simulate``    CasADi integrators with linkage-closure and full-extension monitoring
 """
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+# The toolbox's matrices are small (at most ~100 × 100): BLAS threads only cost.  With
+# OpenBLAS's default threading an H∞ synthesis on the design plant takes 20–70 s when the
+# machine is busy, 1.7 s single-threaded.  Effective only when aris_ctrl is imported before
+# numpy; set OPENBLAS_NUM_THREADS yourself to choose otherwise.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 try:
     __version__ = version("aris-ctrl")

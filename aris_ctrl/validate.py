@@ -37,6 +37,7 @@ from .errors import ArisError
 
 __all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "closed_loop_matrices",
            "simulate_closed_loop", "sine_dwell", "measurement_noise", "pose_robustness",
+           "broadband_run",
            "validate_design",
            "TRANSMISSION_LIMIT"]
 
@@ -476,6 +477,41 @@ def sine_dwell(plant, dp, K, f_hz: float, axis: int, *, amplitude_ft: float = 0.
 
 
 # --------------------------------------------------------------------------- the job
+def broadband_run(plant, dp: DesignPlant, Kd, validation, *, k=None, c=None,
+                  duration: float | None = None, compiled: bool = True) -> ClosedLoopRun:
+    """The validation's broadband run of the sampled loop: ``duration`` s (default the
+    design's ``duration_s``) of the ISS-like stator acceleration (or the design's tabulated
+    series), white sensor noise at the design plant's densities, the rack starting at rest in
+    inertial space (:func:`inertial_start`).
+
+    Parameters
+    ----------
+    plant, dp : the nonlinear plant and the design plant.
+    Kd : control.StateSpace
+        The sampled physical controller.
+    validation : designfile.ValidationSpec
+    duration : float, optional
+        s.
+    compiled : bool
+        The plant as compiled C when a compiler exists.
+    """
+    from .requirements import iss_like_stator_acceleration, load_stator_series
+
+    v = validation
+    h = float(Kd.dt)
+    T = v.duration_s if duration is None else duration
+    t = np.arange(int(round(T / h)) + 1) * h
+    if v.spectrum == "iss":
+        S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
+    else:
+        S = load_stator_series(v.spectrum, t)
+    noise = measurement_noise(dp, len(t) - 1, h, seed=v.seed + 1)
+    z0 = np.zeros(12 + np.asarray(Kd.A).shape[0] + dp.n_act)
+    z0[:12] = inertial_start(t, S)
+    return simulate_closed_loop(plant, dp, Kd, t, S, z0, k=k, c=c, noise=noise,
+                                compiled=compiled)
+
+
 def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
                     axes=range(6), progress=None) -> ValidationResult:
     """Validate one design on the nonlinear plant.
@@ -505,8 +541,6 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     -------
     ValidationResult
     """
-    from .requirements import iss_like_stator_acceleration
-
     v = spec.validation
     freqs = list(v.frequencies_hz)
     t0 = time.perf_counter()
@@ -543,24 +577,13 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     t2 = time.perf_counter()
     res.times_s = {"robustness": t1 - t0, "dwells": t2 - t1}
     if v.duration_s > 0:
-        h = float(Kd.dt)
-        t = np.arange(int(round(v.duration_s / h)) + 1) * h
-        if v.spectrum == "iss":
-            S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
-        else:
-            from .requirements import load_stator_series
-
-            S = load_stator_series(v.spectrum, t)
-        noise = measurement_noise(dp, len(t) - 1, h, seed=v.seed + 1)
-        z0 = np.zeros(12 + np.asarray(Kd.A).shape[0] + dp.n_act)
-        z0[:12] = inertial_start(t, S)
-        run = simulate_closed_loop(plant, dp, Kd, t, S, z0, k=k, c=c, noise=noise)
+        run = broadband_run(plant, dp, Kd, v, k=k, c=c)
         res.broadband = run
         m = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
         _merge(m, run)
         res.broadband_margins = _finish_margins(m, spec)
         res.times_s["broadband"] = time.perf_counter() - t2
-        res.times_s["broadband_simulated_s"] = float(t[-1])
+        res.times_s["broadband_simulated_s"] = float(run.t[-1])
         if progress is not None:
             progress("broadband")
     return res

@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 import warnings
 
-import matplotlib
-import pytest
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see aris_ctrl/__init__.py
+
+import matplotlib  # noqa: E402
+import pytest  # noqa: E402
 
 matplotlib.use("Agg")
 # The suite runs the interpreted Functions: compiling each plant variant's C takes ~50 s on

@@ -50,6 +50,31 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     assert "lqr_default" in (job / "rep" / "summary.md").read_text()
 
 
+def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
+    """``design`` with its validation (one frequency, six axes, 2 s of broadband): exit 0,
+    the figures of merit printed, and a report with the nonlinear results and both plots."""
+    monkeypatch.setenv("ARIS_CTRL_CACHE", str(job / "cache"))
+    text = (DESIGNS / "hinf_default.toml").read_text()
+    old_f = "frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]"
+    assert old_f in text and "duration_s = 60.0" in text
+    short = job / "designs" / "hinf_short.toml"
+    short.write_text(text.replace(old_f, "frequencies_hz = [0.1]")
+                     .replace("duration_s = 60.0", "duration_s = 2.0")
+                     .replace('name = "hinf_default"', 'name = "hinf_short"'))
+    assert main(["design", str(short), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "ISS requirement: worst band margin" in out and "FAILED" not in out
+    report = job / "designs" / "out" / "hinf_short_report"
+    assert {"requirement.png", "transmissibility.png"} <= {p.name for p in report.iterdir()}
+    summary = (report / "summary.md").read_text()
+    for part in ("## Isolation targets", "| 0.1 Hz | roll |", "nonlinear",
+                 "## Robustness over the rattle space", "band centre"):
+        assert part in summary, part
+    merits = json.loads((report / "merits.json").read_text())
+    nl = merits["validation"]["nonlinear_db"]["continuous"]
+    assert len(nl) == 1 and max(nl[0]) < -20
+
+
 BAD = [  # (replace this, with that) in lqr_default.toml → the table and key named
     ('method = "lqg"', 'method = "magic"', "method"),
     ("sample_rate_hz = 1000.0", "sample_rate_hz = -5.0", "sample_rate_hz"),
