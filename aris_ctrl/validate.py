@@ -37,7 +37,7 @@ from .errors import ArisError
 
 __all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "closed_loop_matrices",
            "simulate_closed_loop", "sine_dwell", "measurement_noise", "pose_robustness",
-           "broadband_run",
+           "broadband_inputs", "broadband_run",
            "validate_design",
            "TRANSMISSION_LIMIT"]
 
@@ -477,12 +477,30 @@ def sine_dwell(plant, dp, K, f_hz: float, axis: int, *, amplitude_ft: float = 0.
 
 
 # --------------------------------------------------------------------------- the job
+def broadband_inputs(dp: DesignPlant, Kd, validation, duration: float | None = None) -> dict:
+    """The broadband run's inputs: sample times ``t``, stator acceleration ``S`` (ISS-like,
+    or the design's tabulated series), sensor noise ``noise`` at the design plant's
+    densities, and the inertial starting state ``z0`` (:func:`inertial_start`)."""
+    from .requirements import iss_like_stator_acceleration, load_stator_series
+
+    v = validation
+    h = float(Kd.dt)
+    T = v.duration_s if duration is None else duration
+    t = np.arange(int(round(T / h)) + 1) * h
+    if v.spectrum == "iss":
+        S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
+    else:
+        S = load_stator_series(v.spectrum, t)
+    z0 = np.zeros(12 + np.asarray(Kd.A).shape[0] + dp.n_act)
+    z0[:12] = inertial_start(t, S)
+    return {"t": t, "S": S, "noise": measurement_noise(dp, len(t) - 1, h, seed=v.seed + 1),
+            "z0": z0}
+
+
 def broadband_run(plant, dp: DesignPlant, Kd, validation, *, k=None, c=None,
                   duration: float | None = None, compiled: bool = True) -> ClosedLoopRun:
     """The validation's broadband run of the sampled loop: ``duration`` s (default the
-    design's ``duration_s``) of the ISS-like stator acceleration (or the design's tabulated
-    series), white sensor noise at the design plant's densities, the rack starting at rest in
-    inertial space (:func:`inertial_start`).
+    design's ``duration_s``) of :func:`broadband_inputs`.
 
     Parameters
     ----------
@@ -495,21 +513,9 @@ def broadband_run(plant, dp: DesignPlant, Kd, validation, *, k=None, c=None,
     compiled : bool
         The plant as compiled C when a compiler exists.
     """
-    from .requirements import iss_like_stator_acceleration, load_stator_series
-
-    v = validation
-    h = float(Kd.dt)
-    T = v.duration_s if duration is None else duration
-    t = np.arange(int(round(T / h)) + 1) * h
-    if v.spectrum == "iss":
-        S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
-    else:
-        S = load_stator_series(v.spectrum, t)
-    noise = measurement_noise(dp, len(t) - 1, h, seed=v.seed + 1)
-    z0 = np.zeros(12 + np.asarray(Kd.A).shape[0] + dp.n_act)
-    z0[:12] = inertial_start(t, S)
-    return simulate_closed_loop(plant, dp, Kd, t, S, z0, k=k, c=c, noise=noise,
-                                compiled=compiled)
+    inp = broadband_inputs(dp, Kd, validation, duration)
+    return simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=k, c=c,
+                                noise=inp["noise"], compiled=compiled)
 
 
 def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,

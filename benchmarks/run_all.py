@@ -11,7 +11,9 @@ Measured (each the median of ``--repeat`` runs unless said otherwise):
 * the figure-2 scenario (low stiffness, 1 lbf constant along F1 at (0.5, 0.5, 0.5) ft,
   10-s grid at 0.01 s — the run stops where a linkage reaches full extension, ≈ 4.4 s)
   and figure 1's sine input, wall time and real-time factor, interpreted and compiled;
-* 100 s of closed-loop validation (when ``aris_ctrl.validate`` exists);
+* 100 s of the closed-loop validation's broadband run, as ``validate_design`` does it (the
+  sampled loop: discrete controller, zero-order hold, RK4 in one ``mapaccum``), interpreted
+  and compiled, with what one sample costs (when ``aris_ctrl.validate`` exists);
 * linearization at home (first call, which builds the symbolic Jacobian, and warm);
 * LMI vs Riccati synthesis (when ``aris_ctrl.synthesis`` exists).
 
@@ -385,101 +387,188 @@ def child_synthesis(repeat: int) -> None:
     print(json.dumps(out), flush=True)
 
 
-def child_closed_loop(mode: str, duration: float, stator: str = "iss") -> None:
-    """``duration`` s of the design's broadband validation run (continuous controller,
-    ISS-like stator acceleration at the design's output rate), as ``validate_design``."""
+def _broadband_inputs(spec, dp, Kd, duration: float) -> dict:
+    """The broadband run's inputs, as ``validate_design`` makes them
+    (:func:`aris_ctrl.validate.broadband_inputs`)."""
+    from aris_ctrl.validate import broadband_inputs
+
+    return broadband_inputs(dp, Kd, spec.validation, duration)
+
+
+def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
+    """``duration`` s of the design's broadband validation run, exactly as ``validate_design``
+    does it: the sampled loop (the discrete controller at the design's rate, zero-order hold,
+    RK4, one ``mapaccum`` over the samples), the ISS-like stator acceleration, the sensors'
+    noise and the inertial start.  *compiled*: ``simulate_closed_loop(..., compiled=True)``
+    (what ``validate_design`` passes: the plant as C), *interpreted*: ``compiled=False``.
+
+    JSON stages: ``ready`` (set-up, synthesis, the compile step timed on its own),
+    ``closed_loop`` (``repeat`` runs), ``bound`` (what one sample costs)."""
     from aris_ctrl import codegen
     from aris_ctrl import synthesis as syn
-    from aris_ctrl.requirements import iss_like_stator_acceleration
-    from aris_ctrl.validate import simulate_closed_loop
+    from aris_ctrl.gains import method_options
+    from aris_ctrl.validate import TRANSMISSION_LIMIT, simulate_closed_loop
 
     d = _design_setup()
-    spec, dp = d["spec"], d["dp"]
-    res = syn.synthesize(dp, "hinf", suboptimality=spec.synthesis.get("suboptimality", 1.05))
-    Kc = dp.to_physical(res.controller, name="Kc")
-    v = spec.validation
-    t = np.arange(int(round(duration * v.output_rate_hz)) + 1) / v.output_rate_hz
-    S = iss_like_stator_acceleration(t, factor=v.spectrum_factor, seed=v.seed)
-    if stator == "smooth":  # the diagnosis: sines of the same peak instead of the table
-        import casadi as ca
-
-        amp = float(np.abs(S).max())
-
-        def S(tt):
-            return ca.vertcat(*[amp * ca.sin(2 * np.pi * (1 + j) * tt) for j in range(6)])
-    plant = d["plant"]
+    spec, dp, plant = d["spec"], d["dp"], d["plant"]
     t0 = time.perf_counter()
-    if mode == "compiled":
-        plant = codegen.compiled_plant(plant)
-    compile_s = time.perf_counter() - t0
-    print(json.dumps({"stage": "ready", "setup_s": d["setup_s"], "compile_s": compile_s}),
+    res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
+    Kc = dp.to_physical(res.controller, name="Kc")
+    Kd = syn.discretize(Kc, spec.sample_time, spec.discretization)
+    synthesis_s = time.perf_counter() - t0
+    compiled = mode == "compiled"
+    compile_s, compiled_functions = None, []
+    libs: dict = {}
+    if compiled:  # simulate_closed_loop's first step; the copy is kept in plant.info
+        names = ("rhs", "inverse", "outputs")
+        cached = all(codegen.build_info(getattr(plant, nm), jacobian=False) for nm in names)
+        t0 = time.perf_counter()
+        cp = codegen.compiled_plant(plant)
+        compile_s = time.perf_counter() - t0
+        compiled_functions = list(cp.info.get("compiled") or ())
+        for nm in names:  # what each library's build recorded (its gcc time, its size)
+            bi = codegen.build_info(getattr(plant, nm), jacobian=False) or {}
+            libs[nm] = {key: bi.get(key) for key in ("compile_s", "c_bytes", "instructions")}
+        libs["_cached_before"] = cached
+    base = {"mode": mode, "setup_s": d["setup_s"], "synthesis_s": synthesis_s,
+            "method": spec.method, "design_duration_s": float(spec.validation.duration_s),
+            "compile_s": compile_s,
+            "compiled_functions": compiled_functions, "libraries": libs,
+            "sample_time_s": float(Kd.dt),
+            "discretization": spec.discretization,
+            "n_controller_states": int(np.asarray(Kd.A).shape[0])}
+    print(json.dumps({"stage": "ready", **base}), flush=True)
+    runs, inputs = [], []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        inp = _broadband_inputs(spec, dp, Kd, duration)
+        t1 = time.perf_counter()
+        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=d["k"],
+                                   c=d["c"], noise=inp["noise"], compiled=compiled)
+        runs.append(time.perf_counter() - t0)
+        inputs.append(t1 - t0)
+    wall = statistics.median(runs)
+    n_samples = len(inp["t"]) - 1
+    print(json.dumps({"stage": "closed_loop", **base, "duration_s": float(inp["t"][-1]),
+                      "n_samples": n_samples, "wall_s": wall, "runs": runs,
+                      "inputs_s": statistics.median(inputs), "rtf": float(inp["t"][-1]) / wall,
+                      "per_sample_s": wall / n_samples,
+                      "max_gap_ft": float(np.abs(run.gaps).max()),
+                      "max_force_lbf": float(np.abs(run.forces).max()),
+                      "min_transmission": float(run.min_transmission),
+                      "full_extension": bool(run.min_transmission < TRANSMISSION_LIMIT)}),
           flush=True)
-    # keep the integrators the module creates, to read their statistics afterwards
+    n = min(n_samples, 10_000 if compiled else 2_000)
+    try:
+        bound = _sample_cost(plant, dp, Kd, inp, run, d["k"], d["c"], compiled, n)
+    except Exception as exc:  # the breakdown reads validate.py's internals: report, go on
+        bound = {"error": f"{type(exc).__name__}: {str(exc)[:300]}"}
+    print(json.dumps({"stage": "bound", "mode": mode, **bound}), flush=True)
+
+
+def _sample_cost(plant, dp, Kd, inp, run, k, c, compiled: bool, n: int,
+                 rounds: int = 5) -> dict:
+    """What one sample of the sampled loop costs: the zero-order-hold step that
+    ``simulate_closed_loop`` builds (``validate._Loop.zoh_step``), mapped over ``n``
+    samples, against the plant functions it calls — counted in the step's own algorithm —
+    each timed alone on ``calls × n`` points of the run (one ``Function.map``, no Python in
+    between), and the outputs' collection afterwards (``_Loop.collect``); medians of
+    ``rounds`` interleaved rounds."""
+    from collections import Counter
+
     import casadi as ca
 
-    made = []
-    real_integrator = ca.integrator
+    from aris_ctrl.validate import _Loop, _stator_fun
 
-    def integrator(*a, **kw):
-        F = real_integrator(*a, **kw)
-        made.append(F)
-        return F
-
-    ca.integrator = integrator
+    t_all, Z = inp["t"], run.z
     t0 = time.perf_counter()
-    run = simulate_closed_loop(plant, dp, Kc, t, S, k=d["k"], c=d["c"])
-    wall = time.perf_counter() - t0
-    ca.integrator = real_integrator
-    stats = {}
-    for F in made:
-        try:
-            st = F.stats()
-        except RuntimeError:
-            continue
-        for key in ("nsteps", "nfevals", "nlinsetups", "n_call_jacF", "netfails", "nncfails",
-                    "t_wall_daeF", "t_wall_jacF", "t_wall_linsolF", "t_wall_total"):
-            if isinstance(st.get(key), int | float):
-                stats[key] = stats.get(key, 0) + st[key]
-    print(json.dumps({"stage": "closed_loop", "mode": mode, "duration_s": duration,
-                      "wall_s": wall, "rtf": duration / wall, "setup_s": d["setup_s"],
-                      "compile_s": compile_s, "n_controller_states": int(Kc.A.shape[0]),
-                      "min_transmission": float(run.min_transmission),
-                      "max_gap_ft": float(np.abs(run.gaps).max()),
-                      "integrator_stats": stats}), flush=True)
+    L = _Loop(plant, dp, Kd, k, c, compiled=compiled)
+    a_fun = _stator_fun(inp["S"], t_all)
+    ny = len(dp.measurement_names)
+    z, t, nz = ca.MX.sym("z", L.N), ca.MX.sym("t"), ca.MX.sym("noise", ny)
+    step = ca.Function("zoh_step", [z, t, nz], [L.zoh_step(z, t, a_fun, nz)])
+    F = step.mapaccum("zoh_run", n)
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    step.mapaccum("zoh_run", len(t_all) - 1)  # the full run's, as simulate_closed_loop's
+    build_full_s = time.perf_counter() - t0
+    t0 = time.perf_counter()  # one step fewer: CasADi's construction jumps at powers of 10
+    step.mapaccum("zoh_run", max(len(t_all) - 2, 1))
+    build_less_s = time.perf_counter() - t0
+    calls: Counter = Counter()
+    funcs = {}
+    for i in range(step.n_instructions()):
+        if step.instruction_id(i) == ca.OP_CALL:
+            f = step.instruction_MX(i).which_function()
+            calls[f.name()] += 1
+            funcs[f.name()] = f
+    args = (inp["z0"], t_all[:n].reshape(1, -1), inp["noise"][:n].T)
+
+    # the plant's functions on the run's own states (x, f, stator)
+    nk = L.nk
+    x, f, S = Z[:n, :12].T, Z[:n, 12 + nk:].T, inp["S"][:n].T
+    W = np.vstack([f, np.zeros((6, n)), S])
+    plant_args = (x, W, *L.par)
+    jobs = {"__step": (lambda: F(*args), n),
+            "__collect": (lambda: L.collect(t_all[:n + 1], Z[:n + 1], a_fun), n + 1)}
+    for name, fn in funcs.items():
+        m = calls[name] * n
+        if name in (L.plant.rhs.name(), L.plant.outputs.name()):
+            a = tuple(np.tile(v, (1, calls[name])) if isinstance(v, np.ndarray) else v
+                      for v in plant_args)
+        else:  # e.g. the stator interpolant: at times within the record
+            a = tuple(np.full((fn.size1_in(j), m * fn.size2_in(j)), 0.5 * t_all[-1])
+                      for j in range(fn.n_in()))
+        fm = fn.map(m, "serial")
+        jobs[name] = (lambda fm=fm, a=a: fm(*a), m)
+    for fn, _ in jobs.values():
+        fn()  # warm: the first call also sets up the work vectors
+    times: dict = {key: [] for key in jobs}
+    for _ in range(rounds):  # interleaved: on a shared machine all see the same load
+        for key, (fn, m) in jobs.items():
+            t0 = time.perf_counter()
+            fn()
+            times[key].append((time.perf_counter() - t0) / m)
+    med = {key: statistics.median(v) for key, v in times.items()}
+    step_s, collect_s = med.pop("__step"), med.pop("__collect")
+    per_call = med
+    calls_s = sum(calls[nm] * per_call[nm] for nm in calls)
+    return {"n_steps": n, "rounds": rounds, "build_s": build_s,
+            "mapaccum_full_s": build_full_s, "mapaccum_one_less_s": build_less_s,
+            "n_full": len(t_all) - 1, "step_s": step_s,
+            "calls": dict(calls), "per_call_s": per_call, "calls_s": calls_s,
+            "rest_s": step_s - calls_s, "collect_per_sample_s": collect_s,
+            "step_instructions": step.n_instructions(),
+            "rhs_name": L.plant.rhs.name(), "outputs_name": L.plant.outputs.name(),
+            "rhs_instructions": plant.rhs.n_instructions(),
+            "outputs_instructions": plant.outputs.n_instructions()}
 
 
 def _child(args, caps) -> dict:
     return compare_sympy._run_child(["--child", *args], caps, script=__file__)
 
 
-def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0,
-                      probe: float = 0.2, full: bool = False) -> dict:
-    """A ``probe``-s run of each mode (integrator statistics, real-time factor), then the
-    full ``duration`` when the probe projects it within ``cap`` (or ``full``)."""
+def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0) -> dict:
+    """The full ``duration`` of the design's broadband run in each mode, in a child process
+    (stopped at ``cap``); compiled: the median of up to 3 runs, interpreted: one."""
     if importlib.util.find_spec("aris_ctrl.validate") is None:
         return {"status": NA, "why": "aris_ctrl/validate.py does not exist yet"}
-    out = {"status": "ok", "cap_s": cap, "duration_s": duration, "probe_s": probe}
+    out = {"status": "ok", "cap_s": cap, "duration_s": duration}
     for mode in ("interpreted", "compiled"):
-        got = _child(["closed-loop", mode, "--duration", str(probe)],
-                     {"ready": 900.0, "closed_loop": cap})
-        pr = got.get("closed_loop") or {"error": "probe did not finish"}
-        rec = {"probe": pr}
-        if "ready" in got:
-            rec["compile_s"] = got["ready"].get("compile_s")
-        if pr.get("wall_s"):
-            rec["projected_s"] = pr["wall_s"] * duration / probe
-            if full or rec["projected_s"] <= cap:
-                got = _child(["closed-loop", mode, "--duration", str(duration)],
-                             {"ready": 900.0, "closed_loop": cap})
-                r = got.get("closed_loop") or {}
-                rec.update({k: r.get(k) for k in ("wall_s", "rtf", "integrator_stats")
-                            if r.get(k) is not None})
-                if r.get("finished") is False:
-                    rec["cap_s"] = cap
+        n_runs = 1 if mode == "interpreted" else max(1, min(repeat, 3))
+        got = _child(["closed-loop", mode, "--duration", str(duration), "--repeat",
+                      str(n_runs)], {"ready": 900.0, "closed_loop": cap, "bound": cap})
+        rec = dict(got.get("ready") or {})
+        r = got.get("closed_loop") or {}
+        if r.get("wall_s") is not None:
+            rec.update(r)
+        elif r.get("cap_s"):
+            rec["cap_s"] = r["cap_s"]
+        else:
+            rec["error"] = (r or got.get("ready") or {}).get("error") or "did not finish"
+        rec["bound"] = got.get("bound") or {}
+        rec.pop("stage", None)
         out[mode] = rec
-    got = _child(["closed-loop", "compiled", "smooth", "--duration", str(probe)],
-                 {"ready": 900.0, "closed_loop": cap})
-    out["compiled_smooth_probe"] = got.get("closed_loop") or {}
     return out
 
 
@@ -556,12 +645,19 @@ def report(R: dict) -> str:
           f"{_verdict(sim2c.get('wall_per_10s') or sim2i.get('wall_per_10s'), 20e-3)} |"]
     if cl["status"] == "ok":
         ci, cc = _cl_cell(cl, "interpreted"), _cl_cell(cl, "compiled")
-        best = min((v for v in (cl["interpreted"].get("wall_s"), cl["compiled"].get("wall_s"))
-                    if v is not None), default=None)
-        L.append(f"| {cl['duration_s']:.0f} s closed-loop validation (`{DESIGN}`, continuous "
-                 f"H∞ controller, ISS-like stator input; one run, or projected from a "
-                 f"{cl['probe_s']:g}-s probe) | {ci} | {cc} | — | ≤ 2 s | "
-                 f"{_verdict(best, 2.0) if best else '**missed**'} |")
+        best = min((v for v in ((cl.get(m) or {}).get("wall_s")
+                                for m in ("interpreted", "compiled")) if v is not None),
+                   default=None)
+        verdict = (_verdict(best * 100.0 / cl["duration_s"], TARGETS["closed_loop100_s"])
+                   if best else "**missed**")  # the target is for 100 s
+        ref = cl.get("compiled") or cl.get("interpreted") or {}
+        h = ref.get("sample_time_s") or 1e-3
+        L.append(f"| {cl['duration_s']:.0f} s closed-loop validation (`{DESIGN}`'s broadband "
+                 f"run: sampled `{ref.get('method', '?')}` controller at {1 / h:g} Hz, "
+                 "zero-order hold, RK4 in one `mapaccum`; ISS-like stator input, sensor "
+                 "noise; wall (real-time factor); compiled: median of "
+                 f"{len((cl.get('compiled') or {}).get('runs') or [])} runs) | {ci} | {cc} | — | "
+                 f"≤ 2 s | {verdict} |")
     else:
         L.append(f"| 100 s closed-loop validation | {NA} | {NA} | — | ≤ 2 s | — |")
     L.append(f"| linearization at home, 12 states × 20 inputs (warm; first call "
@@ -733,61 +829,144 @@ def report(R: dict) -> str:
                      f"{('failed: ' + r['error']) if r.get('error') else ''} |")
         L.append("")
     if cl["status"] == "ok":
+        ref = cl.get("compiled") or cl.get("interpreted") or {}
+        h = ref.get("sample_time_s") or 1e-3
+        n_s = int(round(cl["duration_s"] / h))
         L += ["## Closed-loop validation", "",
-              f"`aris_ctrl.validate.simulate_closed_loop` for the broadband run of "
-              f"`validate_design` (design `{DESIGN}`: continuous H∞ controller, coil lags, "
-              "ISS-like stator acceleration at the design's output rate; CVODES BDF/Newton, "
-              "as the module chooses), each in a child process: first a "
-              f"{cl['probe_s']:g}-s probe, then the full {cl['duration_s']:.0f} s if the "
-              f"probe projects it within the {cl['cap_s'] / 60:.0f}-min cap.  *compiled* passes "
-              "`codegen.compiled_plant(plant)` (rhs, inverse kinematics and outputs in C; the "
-              "Newton Jacobian then by finite differences of the compiled functions instead "
-              "of CasADi's AD through the interpreted graph).", "",
-              f"| plant functions | {cl['duration_s']:.0f} s | probe wall | probe real-time "
-              "factor | steps | RHS evaluations | Jacobians | time in Jacobians | "
-              "time in RHS | compile (once) |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              f"`validate_design`'s broadband run of `designs/{DESIGN}`, "
+              f"{cl['duration_s']:.0f} s of it (the design file's run is "
+              f"{ref.get('design_duration_s', float('nan')):g} s): the discrete controller "
+              f"`synthesis.discretize(Kc, {h:g}, \"{ref.get('discretization', '?')}\")` "
+              f"({ref.get('n_controller_states', '?')} states; `{ref.get('method', '?')}` "
+              "synthesis) in `simulate_closed_loop`'s sampled loop — per "
+              f"{h * 1e3:g}-ms sample the measurement plus the sensors' noise "
+              "(`measurement_noise`), the controller's difference equation, the coil lags "
+              "exact under the held command and the plant by one RK4 step, all in one CasADi "
+              f"`mapaccum` over the {n_s} samples, then the outputs evaluated at every "
+              "sample — from the inertial start (`inertial_start`), under the ISS-like "
+              "stator acceleration (`iss_like_stator_acceleration`, the design file's factor "
+              "and seed).  Each mode in its own child process, capped at "
+              f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
+              "*compiled*: `compiled=True`, what `validate_design` passes "
+              "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
+              "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
+              "Before the run, not in its time: model, plant, linearization and design plant "
+              f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
+              f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
+              "per sample | of which inputs | compile (once) | largest gap | largest coil "
+              "force | smallest transmission |",
+              "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
         for mode in ("interpreted", "compiled"):
             r = cl.get(mode) or {}
-            pr = r.get("probe") or {}
-            st = pr.get("integrator_stats") or {}
-            L.append(f"| {mode} | {_cl_cell(cl, mode)} | {fmt_t(pr.get('wall_s'))} | "
-                     f"{pr.get('rtf', 0):.3g}× | {st.get('nsteps', '—')} | "
-                     f"{st.get('nfevals', '—')} | {st.get('n_call_jacF', '—')} | "
-                     f"{fmt_t(st.get('t_wall_jacF'))} | {fmt_t(st.get('t_wall_daeF'))} | "
-                     f"{fmt_t(r.get('compile_s')) if mode == 'compiled' else '—'} |")
-        sm_ = cl.get("compiled_smooth_probe") or {}
-        ss = sm_.get("integrator_stats") or {}
-        if ss:
-            L.append(f"| compiled, *smooth* stator input (six sines of the table's peak; "
-                     f"diagnosis only) | — | {fmt_t(sm_.get('wall_s'))} | "
-                     f"{sm_.get('rtf', 0):.3g}× | {ss.get('nsteps', '—')} | "
-                     f"{ss.get('nfevals', '—')} | {ss.get('n_call_jacF', '—')} | "
-                     f"{fmt_t(ss.get('t_wall_jacF'))} | {fmt_t(ss.get('t_wall_daeF'))} | — |")
-        pc = (cl.get("compiled") or {}).get("probe") or {}
-        st = pc.get("integrator_stats") or {}
-        if st.get("nsteps"):
-            L += ["", "**What bounds it.**  The step count: "
-                  f"{st['nsteps'] / cl['probe_s']:.3g} BDF steps per simulated second "
-                  f"(mean step {cl['probe_s'] / st['nsteps'] * 1e6:.3g} µs; "
-                  f"{st.get('netfails', 0)} error-test failures in the probe), each with "
-                  "Newton iterations and a Jacobian every few steps — the loop is stiff "
-                  "(controller and 300-Hz coil poles against sub-hertz suspension modes), its "
-                  "Jacobian runs through the plant's right-hand side *and* outputs — and "
-                  "above all the stator input: a 200-Hz linear interpolant, whose slope jumps "
-                  "every 5 ms restart BDF at order 1 with tiny steps"
-                  + (f" (the same loop with a smooth input of the same peak takes "
-                     f"{ss['nsteps']} steps instead of {st['nsteps']}, "
-                     f"{st['nsteps'] / max(ss['nsteps'], 1):.0f}× fewer)" if ss else "")
-                  + ".  Compiled code divides the cost per step (mostly the Jacobian) by ~"
-                  + (f"{(cl['interpreted']['probe']['wall_s'] / pc['wall_s']):.0f}"
-                     if (cl.get('interpreted') or {}).get('probe', {}).get('wall_s') else "?")
-                  + ", but 2 s for 100 s needs ~20 µs per simulated millisecond: that "
-                  "takes a different integration of the loop in `validate.py` (restart the "
-                  "integrator at the table's breakpoints or use a smooth (e.g. cubic) "
-                  "interpolant, scale the tolerances to the states; or the sampled loop's "
-                  "fixed-step RK4 as one compiled step function), not faster functions "
-                  "alone.", ""]
+            comp = "—"
+            if mode == "compiled" and r.get("compile_s") is not None:
+                libs = r.get("libraries") or {}
+                first = sum((libs.get(nm) or {}).get("compile_s") or 0.0
+                            for nm in ("rhs", "inverse", "outputs"))
+                comp = (f"{fmt_t(r['compile_s'])} (the three libraries loaded from the disk "
+                        f"cache; their first build took {fmt_t(first)} of gcc)"
+                        if libs.get("_cached_before") else
+                        f"{fmt_t(r['compile_s'])} (first build: gcc)")
+            if r.get("wall_s") is None:
+                L.append(f"| {mode} | {_cl_cell(cl, mode)} | — | — | — | — | {comp} | — | — "
+                         "| — |")
+                continue
+            L.append(f"| {mode} | {fmt_t(r['wall_s'])} | {len(r.get('runs') or [])} | "
+                     f"{r['rtf']:.3g}× | {fmt_t(r['per_sample_s'])} | "
+                     f"{fmt_t(r.get('inputs_s'))} | {comp} | {r['max_gap_ft']:.3g} ft | "
+                     f"{r['max_force_lbf']:.3g} lbf | {r['min_transmission']:.6f} |")
+        rows, acct = [], []
+        rounds = None
+        for mode in ("interpreted", "compiled"):
+            r = cl.get(mode) or {}
+            b_ = r.get("bound") or {}
+            if b_.get("step_s") is None:
+                if b_.get("error"):
+                    rows.append(f"| {mode} | failed: {b_['error'][:200]} |||||||||")
+                continue
+            rounds = b_.get("rounds")
+            calls, pc = b_["calls"], b_["per_call_s"]
+            rn, on = b_["rhs_name"], b_["outputs_name"]
+            other = [nm for nm in calls if nm not in (rn, on)]
+            rest = b_["rest_s"]
+            rest_txt = (fmt_t(rest) if rest >= 0 else
+                        f"≈ 0 (the calls timed alone come to {-rest / b_['step_s']:.0%} "
+                        "more than the step)")
+            rows.append(
+                f"| {mode} | {b_['n_steps']} | {fmt_t(b_['step_s'])} | "
+                + ", ".join(f"{nm} × {calls[nm]}" for nm in calls) + " | "
+                f"{fmt_t(pc.get(rn))} | {fmt_t(pc.get(on))} | "
+                + ", ".join(fmt_t(pc[nm]) for nm in other) + " | "
+                f"{fmt_t(b_['calls_s'])} | {rest_txt} | "
+                f"{fmt_t(b_['collect_per_sample_s'])} |")
+            if r.get("wall_s") is not None:
+                nf = b_["n_full"]
+                steps, coll = nf * b_["step_s"], (nf + 1) * b_["collect_per_sample_s"]
+                other_s = r["wall_s"] - b_["mapaccum_full_s"] - steps - coll
+                acct.append(f"| {mode} | {fmt_t(r['wall_s'])} | "
+                            f"{fmt_t(b_['mapaccum_full_s'])} | {fmt_t(steps)} | "
+                            f"{fmt_t(coll)} | {fmt_t(other_s) if other_s > 0 else '≈ 0'} |")
+        if rows:
+            L += ["", "**What one sample costs.**  The zero-order-hold step "
+                  "`simulate_closed_loop` builds (`validate._Loop.zoh_step`), mapped over the "
+                  "run's first N samples by the same `mapaccum`, against the functions it "
+                  "calls — counted in the step's own algorithm — each timed alone on "
+                  "(calls × N) points of the run through one `Function.map` (no Python in "
+                  f"between); medians of {rounds} interleaved rounds.  The rest of the step is "
+                  "CasADi's MX virtual machine: the controller's difference equation (dense "
+                  "matrix products), the coil lags, the RK4 sums, the clamped times.  After "
+                  "the run `collect` evaluates the outputs once more at every sample "
+                  "(accelerations, gaps, transmission).", "",
+                  "| plant functions | N | step (per sample) | calls per step | rhs per call "
+                  "| outputs per call | stator interpolant per call | calls, total | rest of "
+                  "the step | collection (per sample) |",
+                  "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|", *rows]
+        if acct:
+            L += ["", f"The {cl['duration_s']:.0f}-s runs from these figures: building the "
+                  f"`mapaccum` of {n_s} steps (timed on its own), the steps (N × the step), "
+                  "the collection, and what remains (the inputs, converting the results to "
+                  "NumPy, the loop's set-up):", "",
+                  "| plant functions | wall | `mapaccum` construction | steps | collection "
+                  "| rest |", "|---|---:|---:|---:|---:|---:|", *acct]
+        rc = cl.get("compiled") or {}
+        bc = rc.get("bound") or {}
+        if rc.get("wall_s") and bc.get("step_s") is not None:
+            budget = TARGETS["closed_loop100_s"] / (100.0 / h)
+            rn, on = bc["rhs_name"], bc["outputs_name"]
+            nr, no = bc["calls"].get(rn, 0), bc["calls"].get(on, 0)
+            rhs_c, out_c = bc["per_call_s"].get(rn, 0.0), bc["per_call_s"].get(on, 0.0)
+            plant_c = nr * rhs_c + no * out_c
+            floor = plant_c + bc["collect_per_sample_s"]
+            nf = bc["n_full"]
+            L += ["", f"**What bounds it.**  2 s for 100 s is {fmt_t(budget)} per "
+                  f"{h * 1e3:g}-ms sample, everything included; compiled, a sample costs "
+                  f"{fmt_t(rc['per_sample_s'])}.  First, a fixed cost: CasADi's construction "
+                  f"of the `mapaccum` of {nf} steps takes {fmt_t(bc['mapaccum_full_s'])} "
+                  f"({bc['mapaccum_full_s'] / rc['wall_s']:.0%} of the run) against "
+                  f"{fmt_t(bc['mapaccum_one_less_s'])} for {nf - 1} steps: the "
+                  "construction's cost jumps when the step count reaches a power of ten (the "
+                  "`mapaccum` is a tower of nested loops of at most `base` = 10 "
+                  "iterations).  Then "
+                  f"per sample: {nr} right-hand sides (RK4, {fmt_t(rhs_c)} each, "
+                  f"{bc['rhs_instructions']} SX instructions) and {no} evaluation of the "
+                  f"outputs (the measurements: {fmt_t(out_c)}, {bc['outputs_instructions']} "
+                  "instructions — they include the accelerations, a right-hand side of their "
+                  f"own) = {fmt_t(plant_c)} of the plant's C in the step's "
+                  f"{fmt_t(bc['step_s'])}, and one more outputs evaluation in the collection "
+                  f"({fmt_t(bc['collect_per_sample_s'])}): {fmt_t(floor)} per sample, "
+                  f"{floor / budget:.1f}× the budget, before anything else.  A single compiled "
+                  f"right-hand side ({fmt_t(rhs_c)}) is {rhs_c / budget:.0%} of the budget on "
+                  "its own, so 100 s in 2 s is out of reach of any scheme that evaluates "
+                  "this plant several times per 1-ms sample; the loop driver is not the "
+                  f"problem (the rest of the step: {fmt_t(max(bc['rest_s'], 0.0))}).  Within "
+                  "reach in `validate.py`: the `mapaccum` built for fewer steps (≤ 99999, or "
+                  "10⁴ called in chunks) and the outputs `collect` needs returned by the step "
+                  "(it evaluates them at the same state and time) would take the run to about "
+                  f"{fmt_t(nf * (bc['step_s'] + 0.0) + bc['build_s'])}; below that it needs a "
+                  "cheaper plant (see *Right-hand side*) or fewer right-hand sides per "
+                  "sample.", ""]
+        else:
+            L.append("")
     pending = [(label, sec) for label, sec in
                (("100 s of closed-loop validation", cl), ("LMI vs Riccati synthesis time", syn))
                if sec["status"] != "ok"]
@@ -803,11 +982,9 @@ def _cl_cell(cl: dict, mode: str) -> str:
     r = cl.get(mode) or {}
     if r.get("wall_s") is not None:
         return f"{fmt_t(r['wall_s'])} ({r['rtf']:.3g}×)"
-    if r.get("projected_s"):
-        return (f"≈ {fmt_t(r['projected_s'])} projected (not run: over the "
-                f"{cl['cap_s'] / 60:.0f}-min cap)" if not r.get("cap_s") else
-                f"not finished in {r['cap_s'] / 60:.0f} min")
-    return "failed: " + str((r.get("probe") or {}).get("error", ""))[-200:]
+    if r.get("cap_s"):
+        return f"not finished in {r['cap_s'] / 60:.0f} min"
+    return "failed: " + str(r.get("error", ""))[-200:]
 
 
 def _syn_cell(syn: dict, method: str) -> str:
@@ -841,9 +1018,6 @@ def main(argv=None) -> int:
     ap.add_argument("--cap", type=float, default=600.0,
                     help="time cap of the closed-loop and synthesis runs, s")
     ap.add_argument("--duration", type=float, default=100.0, help=argparse.SUPPRESS)
-    ap.add_argument("--full-closed-loop", action="store_true",
-                    help="run the 100-s closed loop even when the probe projects it past "
-                         "the cap")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     global N_ACT
@@ -852,8 +1026,7 @@ def main(argv=None) -> int:
         if a.child[0] == "synthesis":
             child_synthesis(a.repeat)
         elif a.child[0] == "closed-loop":
-            child_closed_loop(a.child[1], a.duration, a.child[2] if len(a.child) > 2
-                              else "iss")
+            child_closed_loop(a.child[1], a.duration, a.repeat)
         return 0
     if a.from_json:
         _write(a.out, report(json.loads(a.from_json.read_text())))
@@ -878,8 +1051,7 @@ def main(argv=None) -> int:
     print("synthesis ...", flush=True)
     R["synthesis"] = bench_synthesis(a.repeat, a.cap)
     print("closed loop ...", flush=True)
-    R["closed_loop"] = bench_closed_loop(a.repeat, a.cap, a.duration,
-                                         full=a.full_closed_loop)
+    R["closed_loop"] = bench_closed_loop(a.repeat, a.cap, a.duration)
     text = report(R)
     _write(a.out, text)
     if a.json:
