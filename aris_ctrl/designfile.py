@@ -372,4 +372,4 @@ def design_plant(spec: DesignSpec, linear, model, info: dict | None = None):
 
     return build_design_plant(linear, model, spec.actuators, spec.sensors, spec.disturbance,
                               spec.weights, info=info,
-                              delay=spec.synthesis.get("delay_samples", 0.0) * spec.sample_time)
+                              delay=spec.synthesis["delay_samples"] * spec.sample_time)

@@ -330,10 +330,14 @@ def inertial_start(t, stator) -> np.ndarray:
 
     t = np.asarray(t, float)
     a = np.asarray(stator, float)
+    span = t[-1] - t[0]
+
+    def time_mean(y):  # the record's time average (trapezoid), not the samples' mean
+        return np.trapezoid(y, t, axis=0) / span
     vel = cumulative_trapezoid(a, t, axis=0, initial=0.0)
-    vel -= vel.mean(axis=0)
+    vel -= time_mean(vel)
     disp = cumulative_trapezoid(vel, t, axis=0, initial=0.0)
-    disp -= disp.mean(axis=0)
+    disp -= time_mean(disp)
     x0 = np.zeros(12)
     x0[:6] = -disp[0]
     x0[6:] = -vel[0]
@@ -341,10 +345,10 @@ def inertial_start(t, stator) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- sine dwell
-def _steady_state(dp, K, axis, amp, omega):
-    """Periodic steady state of the linear loop at t = 0 for a_s = amp sin(ωt) on ``axis``
-    (continuous loop; also used to start the sampled loop)."""
-    A, B, _, _ = closed_loop_matrices(dp, K)
+def _steady_state(A, B, axis, amp, omega):
+    """Periodic steady state at t = 0 of the linear loop ``ż = A z + B a_s``
+    (:func:`closed_loop_matrices`, continuous controller) for a_s = amp sin(ωt) on
+    ``axis``; also used to start the sampled loop."""
     Xc = np.linalg.solve(1j * omega * np.eye(A.shape[0]) - A, B[:, axis] * amp)
     return np.imag(Xc)  # x(t) = Im(Xc e^{jωt})
 
@@ -355,17 +359,18 @@ def dwell_amplitude(f_hz: float, axis: int, amplitude_ft: float) -> float:
     return min(amplitude_ft * (2 * math.pi * f_hz) ** 2, 1.0)
 
 
-def _tustin_state(Kc, Kd, xc, y0):
-    """The state of ``Kd`` (Kc by Tustin, as :func:`aris_ctrl.synthesis.discretize`) that
-    matches ``Kc``'s state ``xc`` with input ``y0``: ``x_d = (I − A h/2) x_c − (h/2) B y0``;
-    None when ``Kd`` is not ``Kc``'s Tustin realization."""
+def _tustin_map(Kc, Kd):
+    """``(M, N)`` with ``x_d = M x_c + N y`` the state of ``Kd`` (Kc by Tustin, as
+    :func:`aris_ctrl.synthesis.discretize`) that matches ``Kc``'s state ``x_c`` with input
+    ``y``: ``M = I − A h/2``, ``N = −(h/2) B``; None when ``Kd`` is not ``Kc``'s Tustin
+    realization."""
     h = float(Kd.dt)
     A, B = np.asarray(Kc.A), np.asarray(Kc.B)
     ima = np.eye(A.shape[0]) - 0.5 * h * A
     if A.shape != np.asarray(Kd.A).shape or not np.allclose(
             np.linalg.solve(ima, np.eye(A.shape[0]) + 0.5 * h * A), Kd.A, rtol=1e-9, atol=1e-12):
         return None
-    return ima @ xc - 0.5 * h * B @ y0
+    return ima, -0.5 * h * B
 
 
 class DwellRunner:
@@ -399,10 +404,10 @@ class DwellRunner:
         self.sampled = K.dt not in (0, None)
         self.L = _Loop(plant, dp, K, k, c, compiled=self.sampled)
         L = self.L
+        self._A, self._B, _, _ = closed_loop_matrices(dp, self.Kc)  # the starting states
         z = ca.MX.sym("z", L.N)
         p = ca.MX.sym("p", 7)  # [f (Hz), stator amplitudes (6)]
         tau = ca.MX.sym("tau")  # periods
-        self._p = p
         if not self.sampled:
             a_s = p[1:] * ca.sin(2 * math.pi * tau)
             ode = L.zdot(z, a_s) / p[0]
@@ -420,6 +425,12 @@ class DwellRunner:
             self._step = ca.Function("dwell_step", [z, t, p], [
                 L.zoh_step(z, t, a_fun, ca.DM.zeros(ny))])
             self._maps = {}
+            G = dp.linear
+            outs, ins = list(G.output_labels), list(G.input_labels)
+            mi = [outs.index(m) for m in dp.measurement_names]
+            fi = [ins.index(f"f_act{j + 1}") for j in range(L.n)]
+            self._Cy, self._Dyf = G.C[mi], G.D[np.ix_(mi, fi)]  # y = Cy x + Dyf f (a_s = 0)
+            self._tustin = _tustin_map(self.Kc, K)
 
     def __call__(self, f_hz: float, axis: int, amp: float) -> tuple[complex, ClosedLoopRun]:
         """Measured ``T_axis,axis(f)`` (complex) and the run, for the stator acceleration
@@ -428,7 +439,7 @@ class DwellRunner:
         av = np.zeros(6)
         av[axis] = amp
         pv = np.r_[f_hz, av]
-        zc = _steady_state(self.dp, self.Kc, axis, amp, omega)
+        zc = _steady_state(self._A, self._B, axis, amp, omega)
         L = self.L
         if not self.sampled:
             z0 = zc
@@ -437,13 +448,11 @@ class DwellRunner:
         else:
             h = float(self.K.dt)
             nkc = int(np.asarray(self.Kc.A).shape[0])
-            G = self.dp.linear
-            outs, ins = list(G.output_labels), list(G.input_labels)
-            mi = [outs.index(m) for m in self.dp.measurement_names]
-            fi = [ins.index(f"f_act{j + 1}") for j in range(L.n)]
-            y0 = G.C[mi] @ zc[:12] + G.D[np.ix_(mi, fi)] @ zc[12 + nkc:]
-            xk = _tustin_state(self.Kc, self.K, zc[12:12 + nkc], y0)
-            xk = np.zeros(L.nk) if xk is None else xk
+            if self._tustin is None:  # no state correspondence: the controller at rest
+                xk = np.zeros(L.nk)
+            else:
+                y0 = self._Cy @ zc[:12] + self._Dyf @ zc[12 + nkc:]
+                xk = self._tustin[0] @ zc[12:12 + nkc] + self._tustin[1] @ y0
             z0 = np.concatenate([zc[:12], xk, zc[12 + nkc:]])
             M = max(int(round(self.periods / f_hz / h)), 8)
             if M not in self._maps:
@@ -560,7 +569,7 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     margins = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
     cont = DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods), k=k, c=c)
     samp = DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods), k=k,
-                       c=c) if v.sampled else None
+                       c=c) if v.sampled and max(freqs) >= 1.0 else None
     for i, fz in enumerate(freqs):
         for a in axes:
             amp = dwell_amplitude(fz, a, v.amplitude_ft)

@@ -139,8 +139,8 @@ def test_inertial_start_of_a_sine_record():
     S = np.zeros((len(t), 6))
     S[:, 1] = A * np.sin(w * t)
     x0 = inertial_start(t, S)
-    assert x0[7] == pytest.approx(A / w, rel=1e-3)
-    assert abs(x0[1]) < 1e-2 * A / w ** 2 and np.abs(np.delete(x0, [1, 7])).max() == 0
+    assert x0[7] == pytest.approx(A / w, rel=1e-5)  # trapezoid error, 1000 points/period
+    assert abs(x0[1]) < 1e-6 * A / w ** 2 and np.abs(np.delete(x0, [1, 7])).max() == 0
 
 
 def test_pose_robustness_tells_a_robust_design_from_a_fragile_one(nominal_plant,
