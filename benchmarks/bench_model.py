@@ -13,9 +13,9 @@ import warnings
 
 import numpy as np
 
-from aris_ctrl.params import load_model
-from aris_ctrl.plant import build_plant
-from aris_ctrl.simulate import Signal, simulate
+from aris_ctrl.analysis.simulate import Signal, simulate
+from aris_ctrl.mechanics.plant import build_plant
+from aris_ctrl.model.data import load_model
 
 
 def _median(fn, repeat):

@@ -9,7 +9,7 @@ run killed at the cap, the kernel's high-water mark ``VmHWM`` read just before t
   and ``KanesMethod(...).kanes_equations`` (with ``u_dependent`` and
   ``velocity_constraints`` for N > 1), capped at ``--cap`` seconds (10 min) and reported
   as not finished past that.
-* aris-ctrl: :func:`aris_ctrl.plant.build_plant` (Kane's equations, A_rs, the reduced
+* aris-ctrl: :func:`aris_ctrl.mechanics.plant.build_plant` (Kane's equations, A_rs, the reduced
   right-hand side, inverse kinematics and outputs as CasADi Functions), the median of
   ``--repeat`` builds.
 
@@ -57,7 +57,7 @@ TOL = 1e-9
 
 def default_out() -> Path:
     """``benchmarks/compare_sympy.json`` in the model cache folder (``$ARIS_CTRL_CACHE`` or
-    ``~/.cache/aris-ctrl``, as :func:`aris_ctrl.cache.cache_dir`)."""
+    ``~/.cache/aris-ctrl``, as :func:`aris_ctrl.numerics.cache.cache_dir`)."""
     root = Path(os.environ.get("ARIS_CTRL_CACHE", Path.home() / ".cache" / "aris-ctrl"))
     return root.expanduser() / "benchmarks" / "compare_sympy.json"
 
@@ -71,7 +71,7 @@ def _emit(**kw) -> None:
 
 
 def _model(n: int, path=None):
-    from aris_ctrl.params import load_model
+    from aris_ctrl.model.data import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reference's DCM repairs: reported by `info`
@@ -113,7 +113,7 @@ def agreement(sm_model, model, points: int = 3, seed: int = 0) -> dict:
     """Largest relative disagreement of M, f and u̇_s at ``points`` random closed states."""
     import numpy as np
 
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     plant = build_plant(model)
     n = plant.n_act
@@ -147,8 +147,8 @@ def agreement(sm_model, model, points: int = 3, seed: int = 0) -> dict:
 def child_aris(n: int, repeat: int) -> None:
     import casadi as ca
 
-    from aris_ctrl import kane
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics import kane
+    from aris_ctrl.mechanics.plant import build_plant
 
     model = _model(n)
     base = _rss_mb()

@@ -2,20 +2,20 @@
 
 Measured (each the median of ``--repeat`` runs unless said otherwise):
 
-* build — :func:`aris_ctrl.plant.build_plant` for the nominal 48-coordinate model, with
+* build — :func:`aris_ctrl.mechanics.plant.build_plant` for the nominal 48-coordinate model, with
   the SymPy ratio from ``benchmarks/compare_sympy.py`` (read from its JSON; run it first,
   in the background — it takes up to 40 min — or pass ``--run-sympy``);
 * one right-hand-side evaluation, interpreted (CasADi SX virtual machine) and compiled
-  (:mod:`aris_ctrl.codegen`), per evaluation inside CasADi (a batch of states through
+  (:mod:`aris_ctrl.numerics.codegen`), per evaluation inside CasADi (a batch of states through
   ``Function.map``, no Python in between) and per call from Python;
 * the figure-2 scenario (low stiffness, 1 lbf constant along F1 at (0.5, 0.5, 0.5) ft,
   10-s grid at 0.01 s — the run stops where a linkage reaches full extension, ≈ 4.4 s)
   and figure 1's sine input, wall time and real-time factor, interpreted and compiled;
 * 100 s of the closed-loop validation's broadband run, as ``validate_design`` does it (the
   sampled loop: discrete controller, zero-order hold, RK4 in one ``mapaccum``), interpreted
-  and compiled, with what one sample costs (when ``aris_ctrl.validate`` exists);
+  and compiled, with what one sample costs (when ``aris_ctrl.design.validate`` exists);
 * linearization at home (first call, which builds the symbolic Jacobian, and warm);
-* LMI vs Riccati synthesis (when ``aris_ctrl.synthesis`` exists).
+* LMI vs Riccati synthesis (when ``aris_ctrl.design.synthesis`` exists).
 
 Where a target is missed the report says what bounds it (counts of operations, integrator
 statistics, a profile).  Run: ``python benchmarks/run_all.py``.
@@ -86,7 +86,7 @@ N_ACT = 8
 def _load(variant=None, umbilicals=True):
     import dataclasses
 
-    from aris_ctrl.params import load_model
+    from aris_ctrl.model.data import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -110,7 +110,7 @@ def bench_build(repeat: int) -> dict:
 
 def bench_eval(plant, repeat: int, cache_dir) -> dict:
     """Per-evaluation cost of the right-hand side, interpreted and compiled."""
-    from aris_ctrl import codegen
+    from aris_ctrl.numerics import codegen
 
     n = 1000
     rng = np.random.default_rng(0)
@@ -192,14 +192,15 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
 
 
 def _simulate_uses_codegen() -> bool:
-    import aris_ctrl.simulate as sim
+    import aris_ctrl.analysis.simulate as sim
 
     return "guarded_rhs" in inspect.getsource(sim) or "codegen" in inspect.getsource(sim)
 
 
 @contextlib.contextmanager
 def _no_compile():
-    """ARIS_CTRL_COMPILE=0 inside the block (aris_ctrl.codegen falls back to interpreted)."""
+    """ARIS_CTRL_COMPILE=0 inside the block (aris_ctrl.numerics.codegen falls back to
+    interpreted)."""
     old = os.environ.get("ARIS_CTRL_COMPILE")
     os.environ["ARIS_CTRL_COMPILE"] = "0"
     try:
@@ -213,9 +214,9 @@ def _no_compile():
 
 def bench_simulation(repeat: int, cache_dir) -> dict:
     """Figures 2 (constant) and 1 (sine): the paper's model (low stiffness, no umbilicals)."""
-    from aris_ctrl import codegen
-    from aris_ctrl.plant import build_plant
-    from aris_ctrl.simulate import Signal, simulate
+    from aris_ctrl.analysis.simulate import Signal, simulate
+    from aris_ctrl.mechanics.plant import build_plant
+    from aris_ctrl.numerics import codegen
 
     model = _load("low", umbilicals=False)
     k_low = np.concatenate([lk.stiffness for lk in model.linkages])
@@ -267,8 +268,8 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     settings: right-hand-side evaluations and the integrator's own wall time."""
     import casadi as ca
 
-    from aris_ctrl import codegen
-    from aris_ctrl.simulate import _DEFAULT_OPTS
+    from aris_ctrl.analysis.simulate import _DEFAULT_OPTS
+    from aris_ctrl.numerics import codegen
 
     n = plant.n_act
     k, c, rd, df = plant.default_parameters()
@@ -313,9 +314,9 @@ def _profile(fn, top: int = 10) -> list:
 
 
 def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
-    from aris_ctrl import codegen
-    from aris_ctrl.linearize import _jacobian_function, linearize
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.analysis.linearize import _jacobian_function, linearize
+    from aris_ctrl.mechanics.plant import build_plant
+    from aris_ctrl.numerics import codegen
 
     plant = build_plant(_load())
     t0 = time.perf_counter()
@@ -343,11 +344,11 @@ DESIGN = "hinf_default.toml"  # the design whose plant, controller and validatio
 
 
 def _design_setup():
-    """As ``aris_ctrl.gains.run_design`` does: the design file's model, plant, linearization
+    """As ``aris_ctrl.io.gains.run_design`` does: the design file's model, plant, linearization
     and design plant (timed as ``setup_s``)."""
-    from aris_ctrl.designfile import design_model, design_plant, designs_dir, load_design
-    from aris_ctrl.linearize import linearize
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.analysis.linearize import linearize
+    from aris_ctrl.design.spec import design_model, design_plant, designs_dir, load_design
+    from aris_ctrl.mechanics.plant import build_plant
 
     t0 = time.perf_counter()
     spec = load_design(designs_dir() / DESIGN)
@@ -364,7 +365,7 @@ def _design_setup():
 def child_synthesis(repeat: int) -> None:
     """Riccati (lqr: state feedback; hinf: slycot sb10ad γ-iteration, output feedback)
     against the LMIs (hinf_lmi_state, hinf_lmi: cvxpy + Clarabel) on the design plant."""
-    from aris_ctrl import synthesis as syn
+    from aris_ctrl.design import synthesis as syn
 
     d = _design_setup()
     opts = {"hinf": {"suboptimality": d["spec"].synthesis.get("suboptimality", 1.05)}}
@@ -389,8 +390,8 @@ def child_synthesis(repeat: int) -> None:
 
 def _broadband_inputs(spec, dp, Kd, duration: float) -> dict:
     """The broadband run's inputs, as ``validate_design`` makes them
-    (:func:`aris_ctrl.validate.broadband_inputs`)."""
-    from aris_ctrl.validate import broadband_inputs
+    (:func:`aris_ctrl.design.validate.broadband_inputs`)."""
+    from aris_ctrl.design.validate import broadband_inputs
 
     return broadband_inputs(dp, Kd, spec.validation, duration)
 
@@ -404,10 +405,10 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
 
     JSON stages: ``ready`` (set-up, synthesis, the compile step timed on its own),
     ``closed_loop`` (``repeat`` runs), ``bound`` (what one sample costs)."""
-    from aris_ctrl import codegen
-    from aris_ctrl import synthesis as syn
-    from aris_ctrl.gains import method_options
-    from aris_ctrl.validate import TRANSMISSION_LIMIT, simulate_closed_loop
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.validate import TRANSMISSION_LIMIT, simulate_closed_loop
+    from aris_ctrl.io.gains import method_options
+    from aris_ctrl.numerics import codegen
 
     d = _design_setup()
     spec, dp, plant = d["spec"], d["dp"], d["plant"]
@@ -478,7 +479,7 @@ def _sample_cost(plant, dp, Kd, inp, run, k, c, compiled: bool, n: int,
 
     import casadi as ca
 
-    from aris_ctrl.validate import _Loop, _stator_fun
+    from aris_ctrl.design.validate import _Loop, _stator_fun
 
     t_all, Z = inp["t"], run.z
     t0 = time.perf_counter()
@@ -551,8 +552,8 @@ def _child(args, caps) -> dict:
 def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0) -> dict:
     """The full ``duration`` of the design's broadband run in each mode, in a child process
     (stopped at ``cap``); compiled: the median of up to 3 runs, interpreted: one."""
-    if importlib.util.find_spec("aris_ctrl.validate") is None:
-        return {"status": NA, "why": "aris_ctrl/validate.py does not exist yet"}
+    if importlib.util.find_spec("aris_ctrl.design.validate") is None:
+        return {"status": NA, "why": "aris_ctrl/design/validate.py does not exist yet"}
     out = {"status": "ok", "cap_s": cap, "duration_s": duration}
     for mode in ("interpreted", "compiled"):
         n_runs = 1 if mode == "interpreted" else max(1, min(repeat, 3))
@@ -573,8 +574,8 @@ def bench_closed_loop(repeat: int, cap: float, duration: float = 100.0) -> dict:
 
 
 def bench_synthesis(repeat: int, cap: float) -> dict:
-    if importlib.util.find_spec("aris_ctrl.synthesis") is None:
-        return {"status": NA, "why": "aris_ctrl/synthesis.py does not exist yet"}
+    if importlib.util.find_spec("aris_ctrl.design.synthesis") is None:
+        return {"status": NA, "why": "aris_ctrl/design/synthesis.py does not exist yet"}
     got = _child(["synthesis", "--repeat", str(repeat)], {"synthesis": cap})
     r = got.get("synthesis")
     if not r or r.get("finished") is False:
@@ -1008,7 +1009,8 @@ def main(argv=None) -> int:
     ap.add_argument("--run-sympy", action="store_true",
                     help="run compare_sympy.py first (up to ~40 min)")
     ap.add_argument("--cache-dir", type=Path, default=None,
-                    help="compiled-code cache (default: aris_ctrl.codegen.default_cache_dir())")
+                    help="compiled-code cache "
+                         "(default: aris_ctrl.numerics.codegen.default_cache_dir())")
     ap.add_argument("--compile-linearization", action="store_true")
     ap.add_argument("--json", type=Path, default=None, help="also write the raw figures")
     ap.add_argument("--from-json", type=Path, default=None,
@@ -1039,7 +1041,7 @@ def main(argv=None) -> int:
     R["sympy"] = json.loads(sj.read_text()) if sj.exists() else None
     print("build ...", flush=True)
     R["build"] = bench_build(a.repeat)
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     plant = build_plant(_load("low", umbilicals=False))  # the paper's model, as simulated
     print("right-hand side ...", flush=True)

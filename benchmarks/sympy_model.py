@@ -1,8 +1,8 @@
 """The ARIS nonlinear model built independently with ``sympy.physics.mechanics``.
 
 This is the benchmark's yardstick and the agreement test's second opinion: the same physics
-as :func:`aris_ctrl.plant.build_plant`, written the way a SymPy user would write it, with no
-code shared with aris-ctrl beyond the model file's numbers.
+as :func:`aris_ctrl.mechanics.plant.build_plant`, written the way a SymPy user would write it,
+with no code shared with aris-ctrl beyond the model file's numbers.
 
 Kinematics (reference §4.1 with the prose and eq. 12–17, as in ``plant.py``'s docstring)
 ------------------------------------------------------------------------------------------
@@ -270,7 +270,7 @@ def build_sympy_model(model, constraint_solver: str = "LU") -> SympyAris:
 
     Parameters
     ----------
-    model : aris_ctrl.params.Model
+    model : aris_ctrl.model.data.Model
     constraint_solver : str
         Passed to KanesMethod (its default "LU").
 

@@ -23,9 +23,9 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aris_ctrl.params import load_model
-from aris_ctrl.plant import build_plant, build_truth
-from aris_ctrl.simulate import Signal, initial_state, simulate, simulate_truth
+from aris_ctrl.model.data import load_model
+from aris_ctrl.mechanics.plant import build_plant, build_truth
+from aris_ctrl.analysis.simulate import Signal, initial_state, simulate, simulate_truth
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # the reference's eq. 7/8 DCMs are re-orthonormalized

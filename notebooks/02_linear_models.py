@@ -21,9 +21,9 @@ import warnings
 import control as ct
 import numpy as np
 
-from aris_ctrl.linearize import linearize
-from aris_ctrl.params import load_model
-from aris_ctrl.plant import build_plant
+from aris_ctrl.analysis.linearize import linearize
+from aris_ctrl.model.data import load_model
+from aris_ctrl.mechanics.plant import build_plant
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")

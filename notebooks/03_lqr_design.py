@@ -20,9 +20,9 @@
 import tempfile
 from pathlib import Path
 
-from aris_ctrl.designfile import designs_dir
-from aris_ctrl.gains import run_design
-from aris_ctrl.report import plot_transmissibility
+from aris_ctrl.design.spec import designs_dir
+from aris_ctrl.io.gains import run_design
+from aris_ctrl.report.report import plot_transmissibility
 
 out = Path(tempfile.mkdtemp())
 rep = run_design(designs_dir() / "lqr_default.toml", out, validate=False)

@@ -31,11 +31,11 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aris_ctrl.cache import load_or_build
-from aris_ctrl.designfile import design_model, designs_dir, load_design
-from aris_ctrl.gains import run_design
-from aris_ctrl.requirements import check_requirement, iss_like_stator_acceleration, plot_requirement
-from aris_ctrl.validate import (
+from aris_ctrl.numerics.cache import load_or_build
+from aris_ctrl.design.spec import design_model, designs_dir, load_design
+from aris_ctrl.io.gains import run_design
+from aris_ctrl.design.requirements import check_requirement, iss_like_stator_acceleration, plot_requirement
+from aris_ctrl.design.validate import (
     AXES,
     DwellRunner,
     dwell_amplitude,

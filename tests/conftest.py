@@ -18,7 +18,7 @@ os.environ.setdefault("ARIS_CTRL_COMPILE", "0")
 
 
 def _quiet_load(*args, **kwargs):
-    from aris_ctrl.params import load_model
+    from aris_ctrl.model.data import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reference's DCM repairs are tested elsewhere
@@ -48,7 +48,7 @@ def single_model():
 @pytest.fixture(scope="session")
 def nominal_plant(nominal_model):
     """The 48-coordinate nonlinear model (stiffness is a run-time parameter)."""
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     return build_plant(nominal_model)
 
@@ -56,21 +56,21 @@ def nominal_plant(nominal_model):
 @pytest.fixture(scope="session")
 def reduced_plant(nominal_model):
     """The reduced-mass variant (arm and pushrod mass properties zero)."""
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     return build_plant(nominal_model.reduced_mass())
 
 
 @pytest.fixture(scope="session")
 def single_plant(single_model):
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     return build_plant(single_model)
 
 
 @pytest.fixture(scope="session")
 def truth(nominal_model):
-    from aris_ctrl.plant import build_truth
+    from aris_ctrl.mechanics.plant import build_truth
 
     return build_truth(nominal_model)
 

@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aris_ctrl import codegen
+from aris_ctrl.numerics import codegen
 
 
 def _have_compiler() -> bool:
@@ -112,7 +112,7 @@ def test_compiled_rhs_in_cvodes(single_plant, sim_rhs):
 def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
     """The drop-in copy with compiled ``rhs`` and ``inverse`` gives the simulator the same
     trajectory as the interpreted plant."""
-    from aris_ctrl.simulate import Signal, simulate
+    from aris_ctrl.analysis.simulate import Signal, simulate
 
     cp = codegen.compiled_plant(single_plant, cache_dir)
     assert cp is not single_plant
@@ -177,7 +177,7 @@ def test_exact_jacobian_in_the_same_library(cache_dir):
                     reason="the linearization's C (~0.24 M instructions for one linkage) takes "
                            "~30 s to compile even at -O0; set ARIS_CTRL_SLOW_TESTS=1")
 def test_compiled_linearization(single_plant, cache_dir):
-    from aris_ctrl.linearize import _jacobian_function
+    from aris_ctrl.analysis.linearize import _jacobian_function
 
     F = _jacobian_function(single_plant, False)
     Fc = codegen.compiled_linearization(single_plant, cache_dir=cache_dir,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from aris_ctrl.designfile import METHODS, designs_dir, load_design
+from aris_ctrl.design.spec import METHODS, designs_dir, load_design
 from aris_ctrl.errors import DesignFileError
 
 MINIMAL = """

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from aris_ctrl import __version__
-from aris_ctrl import export as E
-from aris_ctrl import linearize as L
+from aris_ctrl.analysis import linearize as L
+from aris_ctrl.io import export as E
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The Kane's-method engine (``aris_ctrl.kane``) against textbook mechanics.
+"""The Kane's-method engine (``aris_ctrl.mechanics.kane``) against textbook mechanics.
 
 Every expected value here is written by hand from classical mechanics (Lagrange's equations,
 Euler's equations, Newton–Euler for a rolling disc, plane geometry of a four-bar loop) and
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aris_ctrl.kane import KaneSystem, block_solve, cross, rot
+from aris_ctrl.mechanics.kane import KaneSystem, block_solve, cross, rot
 
 G_ACC = 9.81
 

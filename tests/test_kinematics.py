@@ -14,16 +14,16 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from aris_ctrl.analysis.simulate import Signal, simulate
 from aris_ctrl.cli import main
 from aris_ctrl.errors import SingularConfigurationError
-from aris_ctrl.kinematics import (
+from aris_ctrl.mechanics.kinematics import (
     AXIS_NAMES,
     Kinematics,
     UnreachablePoseError,
     dcm_to_euler123,
     pose_vector,
 )
-from aris_ctrl.simulate import Signal, simulate
 
 ANGLE_TOL = 1e-9  # rad: IK against the simulator's angles, and round trips
 CLOSURE_TOL = 1e-12  # ft / DCM elements
@@ -60,7 +60,7 @@ def test_home(kin):
 def test_euler_extraction_inverts_euler123():
     import casadi as ca
 
-    from aris_ctrl.plant import euler123
+    from aris_ctrl.mechanics.plant import euler123
 
     th = np.array([0.3, -0.7, 1.1])
     assert np.abs(dcm_to_euler123(np.array(ca.evalf(euler123(ca.DM(th))))) - th).max() < 1e-14

@@ -15,9 +15,9 @@ import control as ct
 import numpy as np
 import pytest
 
-from aris_ctrl import linearize as L
+from aris_ctrl.analysis import linearize as L
+from aris_ctrl.analysis.simulate import simulate
 from aris_ctrl.errors import ArisError, SingularConfigurationError
-from aris_ctrl.simulate import simulate
 
 #: A loaded operating point: coil forces, direct disturbance and stator acceleration.
 LOAD = {"fd_x": 1.0, "td_z": 0.3, "f_act2": 0.5, "f_act7": -0.4, "as_y": 0.01}

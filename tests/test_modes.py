@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aris_ctrl import linearize as L
+from aris_ctrl.analysis import linearize as L
+from aris_ctrl.analysis.simulate import simulate
 from aris_ctrl.cli import main
-from aris_ctrl.simulate import simulate
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from aris_ctrl.errors import ModelFileError, ModelFileWarning
-from aris_ctrl.params import (
+from aris_ctrl.model.data import (
     INTERNAL_UNITS,
     JOINT_NAMES,
     Model,
@@ -215,7 +215,7 @@ def test_every_chain_gives_the_same_home_pose():
     p0, R0 = m.home_pose()
     assert np.linalg.norm(p0) < 1e-9  # S's origin is the flotor mass centre at home
     assert np.allclose(R0 @ R0.T, np.eye(3), atol=1e-12)
-    from aris_ctrl.params import _home_through
+    from aris_ctrl.model.data import _home_through
 
     for lk in m.linkages:
         p, R = _home_through(lk)

@@ -9,10 +9,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aris_ctrl import kane
+from aris_ctrl.analysis.simulate import Signal, initial_state, simulate, simulate_truth
 from aris_ctrl.errors import FullExtensionError
-from aris_ctrl.plant import build_plant
-from aris_ctrl.simulate import Signal, initial_state, simulate, simulate_truth
+from aris_ctrl.mechanics import kane
+from aris_ctrl.mechanics.plant import build_plant
 
 RNG = np.random.default_rng(20041101)
 
@@ -36,7 +36,7 @@ def test_constraints_give_every_chain_the_flotor_twist(nominal_plant):
     """u_r = A_rs u_s: the cross-flexure velocity of every linkage, computed through its own
     chain with the dependent joint rates, equals the flotor's rigid-body velocity there."""
     q = ca.SX.sym("q", 48)
-    from aris_ctrl.plant import chain_kinematics, euler123
+    from aris_ctrl.mechanics.plant import chain_kinematics, euler123
 
     x = initial_state(r=(0.03, -0.02, 0.04), theta=(0.02, -0.03, 0.01))
     qx = np.array(nominal_plant.inverse(x)[0]).ravel()

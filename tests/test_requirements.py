@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aris_ctrl.design_plant import MICRO_G
-from aris_ctrl.requirements import (
+from aris_ctrl.design.plant import MICRO_G
+from aris_ctrl.design.requirements import (
     band_rms,
     check_requirement,
     iss_like_stator_acceleration,

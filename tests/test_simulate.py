@@ -7,8 +7,8 @@ import csv
 import numpy as np
 import pytest
 
-from aris_ctrl.plant import build_plant
-from aris_ctrl.simulate import Signal, initial_state, simulate
+from aris_ctrl.analysis.simulate import Signal, initial_state, simulate
+from aris_ctrl.mechanics.plant import build_plant
 
 
 @pytest.fixture(scope="module")

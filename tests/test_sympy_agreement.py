@@ -30,7 +30,7 @@ TOL = 1e-9
 
 @pytest.fixture(scope="module")
 def one_linkage(nominal_model):
-    from aris_ctrl.plant import build_plant
+    from aris_ctrl.mechanics.plant import build_plant
 
     model = dataclasses.replace(nominal_model, linkages=nominal_model.linkages[:1])
     return model, build_plant(model), build_sympy_model(model)

@@ -8,8 +8,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from aris_ctrl import synthesis as syn
-from aris_ctrl.design_plant import (
+from aris_ctrl.design import synthesis as syn
+from aris_ctrl.design.plant import (
     ActuatorData,
     DesignPlant,
     SensorData,
@@ -17,14 +17,14 @@ from aris_ctrl.design_plant import (
     build_design_plant,
     load_design_plant,
 )
-from aris_ctrl.designfile import design_plant, designs_dir, load_design
+from aris_ctrl.design.spec import design_plant, designs_dir, load_design
 from aris_ctrl.errors import SynthesisError
 
 
 @pytest.fixture(scope="module")
 def low_linear(nominal_plant):
     """The linear ARIS model at the design stiffness ("low"), force at the mass centre."""
-    from aris_ctrl.linearize import linearize
+    from aris_ctrl.analysis.linearize import linearize
 
     return linearize(nominal_plant, stiffness=0.001, dist_point=(0.0, 0.0, 0.0))
 

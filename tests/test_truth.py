@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from aris_ctrl.simulate import Signal, initial_state, simulate_truth
+from aris_ctrl.analysis.simulate import Signal, initial_state, simulate_truth
 
 
 def _newton_euler(model, t, force_of_t, point, frame, x0):

@@ -7,17 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from aris_ctrl import synthesis as syn
-from aris_ctrl.designfile import design_plant, designs_dir, load_design
-from aris_ctrl.gains import GainFileExistsError, method_options, read_gain_file, write_gain_files
-from aris_ctrl.validate import closed_loop_matrices, simulate_closed_loop, sine_dwell
+from aris_ctrl.design import synthesis as syn
+from aris_ctrl.design.spec import design_plant, designs_dir, load_design
+from aris_ctrl.design.validate import closed_loop_matrices, simulate_closed_loop, sine_dwell
+from aris_ctrl.io.gains import GainFileExistsError, method_options, read_gain_file, write_gain_files
 
 K_LOW = 0.001
 
 
 @pytest.fixture(scope="module")
 def design(nominal_plant, nominal_model):
-    from aris_ctrl.linearize import linearize
+    from aris_ctrl.analysis.linearize import linearize
 
     spec = load_design(designs_dir() / "hinf_default.toml")
     G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
@@ -96,7 +96,7 @@ def test_gain_files(design, tmp_path):
 
 def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     """The whole job without the (long) nonlinear validation; no silent overwrite."""
-    from aris_ctrl.gains import run_design
+    from aris_ctrl.io.gains import run_design
 
     rep = run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
                      plant=nominal_plant)
@@ -118,7 +118,7 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
 def test_dwell_runner_one_loop_many_dwells(nominal_plant, design):
     """One DwellRunner (one integrator) serves dwells at several frequencies and axes; each
     matches the linear loop where the isolation is moderate."""
-    from aris_ctrl.validate import DwellRunner, dwell_amplitude
+    from aris_ctrl.design.validate import DwellRunner, dwell_amplitude
 
     _, dp, Kc, _ = design
     runner = DwellRunner(nominal_plant, dp, Kc, k=K_LOW)
@@ -132,7 +132,7 @@ def test_dwell_runner_one_loop_many_dwells(nominal_plant, design):
 def test_inertial_start_of_a_sine_record():
     """For a = A sin(ωt) over whole periods the rack starts at minus the stator's periodic
     motion: relative velocity A/ω (the stator's is −A/ω cos ωt), displacement 0."""
-    from aris_ctrl.validate import inertial_start
+    from aris_ctrl.design.validate import inertial_start
 
     A, w = 0.3, 2 * math.pi * 0.5
     t = np.linspace(0.0, 20.0, 20001)
@@ -150,9 +150,9 @@ def test_pose_robustness_tells_a_robust_design_from_a_fragile_one(nominal_plant,
     stiffness and is unstable a few millimetres off home."""
     import dataclasses
 
-    from aris_ctrl.design_plant import build_design_plant
-    from aris_ctrl.linearize import linearize
-    from aris_ctrl.validate import pose_robustness
+    from aris_ctrl.analysis.linearize import linearize
+    from aris_ctrl.design.plant import build_design_plant
+    from aris_ctrl.design.validate import pose_robustness
 
     spec, dp, Kc, _ = design
     rob = pose_robustness(nominal_plant, dp, Kc, k=K_LOW, translation=0.02, rotation=0.01)
@@ -173,8 +173,8 @@ def test_validate_design_end_to_end(nominal_plant, design):
     force limit, and the robustness check is in the result."""
     import dataclasses
 
-    from aris_ctrl.requirements import check_requirement
-    from aris_ctrl.validate import validate_design
+    from aris_ctrl.design.requirements import check_requirement
+    from aris_ctrl.design.validate import validate_design
 
     spec, dp, Kc, Kd = design
     v = dataclasses.replace(spec.validation, frequencies_hz=(0.1, 10.0), duration_s=5.0)

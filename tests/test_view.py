@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from matplotlib import animation
 
-from aris_ctrl import view
 from aris_ctrl.cli import main
 from aris_ctrl.errors import ArisError
-from aris_ctrl.kinematics import Kinematics
+from aris_ctrl.mechanics.kinematics import Kinematics
+from aris_ctrl.report import views as view
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -100,9 +100,9 @@ def _job(design, out_dir, force, validate, quiet):
 
 
 def _run_job(design, out_dir, force, validate, quiet):
-    from ..cache import load_or_build
-    from ..designfile import design_model, load_design
-    from ..gains import run_design
+    from ..design.spec import design_model, load_design
+    from ..io.gains import run_design
+    from ..numerics.cache import load_or_build
 
     spec = load_design(design)
     do_val = spec.validation.enabled if validate is None else validate
@@ -134,7 +134,7 @@ def _num(v):
 
 
 def _print_merits(merits: dict) -> None:
-    from ..report import failed_checks
+    from ..report.report import failed_checks
 
     print(f"design {merits['name']} ({merits['method']}): γ claimed "
           f"{_num(merits.get('gamma_claimed'))}, closed-loop {merits.get('norm_type')}-norm "
@@ -152,12 +152,12 @@ def _print_merits(merits: dict) -> None:
 
 
 def run_design_cmd(args) -> int:
-    from ..gains import GainFileExistsError
-    from ..report import ReportExistsError, failed_checks, write_report
+    from ..io.gains import GainFileExistsError
+    from ..report.report import ReportExistsError, failed_checks, write_report
 
     out = Path(args.out) if args.out else None
     try:
-        from ..designfile import load_design
+        from ..design.spec import load_design
 
         spec = load_design(args.design)
         out = out or spec.path.parent / "out"
@@ -180,7 +180,7 @@ def run_design_cmd(args) -> int:
 
 
 def run_validate_cmd(args) -> int:
-    from ..report import failed_checks
+    from ..report.report import failed_checks
 
     with tempfile.TemporaryDirectory() as tmp:
         rep = _job(args.design, tmp, True, True, args.quiet)
@@ -190,7 +190,7 @@ def run_validate_cmd(args) -> int:
 
 
 def run_report_cmd(args) -> int:
-    from ..report import ReportExistsError, _summary
+    from ..report.report import ReportExistsError, _summary
 
     path = Path(args.gains)
     try:

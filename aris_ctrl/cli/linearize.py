@@ -99,9 +99,9 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from ..export import FORMATS, save_linear_model
-    from ..linearize import find_equilibrium, linearize, operating_point
-    from ..plant import build_plant
+    from ..analysis.linearize import find_equilibrium, linearize, operating_point
+    from ..io.export import FORMATS, save_linear_model
+    from ..mechanics.plant import build_plant
 
     out = Path(args.out)
     if out.suffix.lower() not in FORMATS:

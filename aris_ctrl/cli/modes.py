@@ -32,8 +32,8 @@ def register(subparsers) -> None:
 
 
 def _modes_of(model):
-    from ..linearize import linearize, modal_analysis
-    from ..plant import build_plant
+    from ..analysis.linearize import linearize, modal_analysis
+    from ..mechanics.plant import build_plant
 
     t0 = time.perf_counter()
     sys_ = linearize(build_plant(model))
@@ -50,7 +50,7 @@ def _shape(v) -> str:
 
 def modal_table(full, reduced=None) -> str:
     """The modes as text: one row per mode, the reduced-mass model's beside the full one's."""
-    from ..linearize import pair_modes
+    from ..analysis.linearize import pair_modes
 
     head = (f"{'mode':>4}  {'f full (Hz)':>11}  {'zeta':>8}  {'dominant':>8}  "
             f"{'shape (full): ' + ' '.join(f'{n:>7}' for n in _POSE)}")

@@ -46,7 +46,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..kinematics import Kinematics
+    from ..mechanics.kinematics import Kinematics
 
     if args.view and Path(args.view).exists() and not args.force:
         error(f"{args.view} exists (use --force to overwrite)")
@@ -87,7 +87,7 @@ def run(args) -> int:
         print(f"closure residual: {sol.residual.max():.2e} (Newton steps: {sol.iterations})")
         print(f"margin: {m}")
     if args.view:
-        from ..view import plot_pose
+        from ..report.views import plot_pose
 
         plot_pose(kin, sol.pose, args.view, q=sol.q)
         if not args.json:

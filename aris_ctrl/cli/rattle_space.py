@@ -50,7 +50,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..kinematics import Kinematics
+    from ..mechanics.kinematics import Kinematics
 
     if args.plot and Path(args.plot).exists() and not args.force:
         error(f"{args.plot} exists (use --force to overwrite)")
@@ -85,7 +85,7 @@ def run(args) -> int:
                   f"{np.nanmin(r):.4f} ft (toward {_fmt(d[kmin])}, actuator "
                   f"{wb.actuator[kmin]}) … {np.nanmax(r):.4f} ft (toward {_fmt(d[kmax])})")
     if args.plot:
-        from ..view import plot_rattle_space
+        from ..report.views import plot_rattle_space
 
         plot_rattle_space(rs, wb, args.plot)
         if not args.json:

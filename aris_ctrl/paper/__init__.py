@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.simulate import Signal
 from ..errors import ArisError
-from ..params import Model, load_model
-from ..plant import ArisPlant, TruthModel, build_plant, build_truth
-from ..simulate import Signal
+from ..mechanics.plant import ArisPlant, TruthModel, build_plant, build_truth
+from ..model.data import Model, load_model
 
 __all__ = ["FIGURE_MODULES", "REGISTRY", "FigureResult", "PaperContext", "figure",
            "run_figures", "test_input", "write_csv", "TEST_POINT"]

@@ -2,9 +2,9 @@
 
 The reference entered the Autolev angles at 4.4 s into ENVISION, "which clearly showed an
 actuator arm and pushrod having just reached full extension".  Here the flotor pose at the
-simulator's event (:class:`~aris_ctrl.simulate.FullExtensionEvent`, transmission 0.05) is
-solved for all 48 angles by :class:`~aris_ctrl.kinematics.Kinematics` and drawn by
-:func:`~aris_ctrl.view.plot_pose`: the whole system (linkage nearest its limit in red) and
+simulator's event (:class:`~aris_ctrl.analysis.simulate.FullExtensionEvent`, transmission 0.05) is
+solved for all 48 angles by :class:`~aris_ctrl.mechanics.kinematics.Kinematics` and drawn by
+:func:`~aris_ctrl.report.views.plot_pose`: the whole system (linkage nearest its limit in red) and
 that linkage in the plane of its pushrod and arm, beside its home configuration.  The CSV
 has one row per actuator: its six angles, transmission, span, span limit and margin.
 """
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..kinematics import Kinematics
-from ..params import JOINT_NAMES
-from ..simulate import simulate
+from ..analysis.simulate import simulate
+from ..mechanics.kinematics import Kinematics
+from ..model.data import JOINT_NAMES
 from . import FigureResult, PaperContext, figure, test_input, write_csv
 
 GRID = np.linspace(0.0, 10.0, 1001)
@@ -38,7 +38,7 @@ def kinematics(ctx: PaperContext) -> Kinematics:
 @figure("fig3", "ENVISION view: the configuration at the full-extension event")
 def fig3(ctx: PaperContext, out_dir) -> FigureResult:
     from ..errors import ArisError
-    from ..view import Configuration, plot_pose
+    from ..report.views import Configuration, plot_pose
 
     out_dir = Path(out_dir)
     res = figure2_run(ctx)

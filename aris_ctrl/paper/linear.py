@@ -2,10 +2,10 @@
 
 All use the reference's constant test input (1 lbf along F1 at 0.5 ft along F1, F2, F3
 from the mass centre) on a 10-s grid of 0.01 s.  The nonlinear runs are
-:func:`aris_ctrl.simulate.simulate` at negligible ("low", 0.001 lbf·ft/rad) and moderate
+:func:`aris_ctrl.analysis.simulate.simulate` at negligible ("low", 0.001 lbf·ft/rad) and moderate
 (1 lbf·ft/rad) joint stiffness; the low-stiffness run stops where a linkage reaches full
 extension (``result.event``), and every comparison with it is over that run.  The linear
-models are :func:`aris_ctrl.linearize.linearize` about home at the same stiffness, driven
+models are :func:`aris_ctrl.analysis.linearize.linearize` about home at the same stiffness, driven
 on the same grid by :func:`control.forced_response` (exact for a constant input).
 
 Figures of merit (each CSV's ``#`` header, beside the reference's words):
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..linearize import linearize
-from ..simulate import SimulationResult, simulate
+from ..analysis.linearize import linearize
+from ..analysis.simulate import SimulationResult, simulate
 from . import FigureResult, PaperContext, figure, test_input, write_csv
 
 GRID = np.linspace(0.0, 10.0, 1001)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulate import SimulationResult, simulate, simulate_truth
+from ..analysis.simulate import SimulationResult, simulate, simulate_truth
 from . import FigureResult, PaperContext, figure, test_input, write_csv
 
 GRID = np.linspace(0.0, 10.0, 1001)

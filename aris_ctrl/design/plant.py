@@ -2,7 +2,7 @@
 
 What it holds
 -------------
-* **Plant** — :func:`aris_ctrl.linearize.linearize` of the nonlinear model at home (the
+* **Plant** — :func:`aris_ctrl.analysis.linearize.linearize` of the nonlinear model at home (the
   umbilicals are in it), with the direct disturbance applied at the flotor's mass centre, and
   six more outputs: the flotor's absolute mass-centre acceleration ``acc_x, acc_y, acc_z``
   (ft/s², H axes: v̇ + a_stator) and angular acceleration ``alpha_x, alpha_y, alpha_z``
@@ -65,7 +65,7 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from .errors import ArisError
+from ..errors import ArisError
 
 __all__ = [
     "ActuatorData",
@@ -476,7 +476,7 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     Parameters
     ----------
     linear : control.StateSpace
-        :func:`aris_ctrl.linearize.linearize` of the plant (pose coordinates), preferably
+        :func:`aris_ctrl.analysis.linearize.linearize` of the plant (pose coordinates), preferably
         with ``dist_point=(0, 0, 0)`` so that ``fd``/``td`` are a pure force and torque.
     model : params.Model
         For the accelerometer heads (names, positions, noise) and the number of actuators.

@@ -21,7 +21,7 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from .errors import ArisError
+from ..errors import ArisError
 
 __all__ = ["write_gain_files", "read_gain_file", "run_design", "DesignReport",
            "GainFileExistsError", "versions"]
@@ -45,7 +45,7 @@ def versions() -> dict:
     import scipy
     import slycot
 
-    from . import __version__
+    from .. import __version__
 
     return {"aris_ctrl": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__, "control": ct.__version__,
@@ -190,16 +190,16 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
         A plant already built for the same model file (saves ~1 s).
     progress : callable, optional
         ``progress(label)`` after each validation run (see
-        :func:`aris_ctrl.validate.validate_design`).
+        :func:`aris_ctrl.design.validate.validate_design`).
 
     Returns
     -------
     DesignReport
     """
-    from . import synthesis as syn
-    from .designfile import design_model, design_plant, load_design
-    from .linearize import linearize
-    from .plant import build_plant
+    from ..analysis.linearize import linearize
+    from ..design import synthesis as syn
+    from ..design.spec import design_model, design_plant, load_design
+    from ..mechanics.plant import build_plant
 
     times = {}
     t0 = time.perf_counter()
@@ -261,8 +261,8 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
                           comparisons=comparisons, times=times)
     do_val = spec.validation.enabled if validate is None else validate
     if do_val:
-        from .requirements import check_requirement
-        from .validate import validate_design
+        from ..design.requirements import check_requirement
+        from ..design.validate import validate_design
 
         t2 = time.perf_counter()
         report.validation = validate_design(plant, dp, Kc, Kd, spec, k=k, c=c,

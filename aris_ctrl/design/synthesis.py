@@ -1,4 +1,4 @@
-"""Controller synthesis on a :class:`~aris_ctrl.design_plant.DesignPlant`.
+"""Controller synthesis on a :class:`~aris_ctrl.design.plant.DesignPlant`.
 
 One function per method, one result type (:class:`SynthesisResult`):
 
@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from .design_plant import DesignPlant
-from .errors import SynthesisError
+from ..errors import SynthesisError
+from .plant import DesignPlant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
            "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins",

@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .design_plant import AXES, DesignPlant
-from .errors import ArisError
+from ..errors import ArisError
+from .plant import AXES, DesignPlant
 
 __all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "closed_loop_matrices",
            "simulate_closed_loop", "sine_dwell", "measurement_noise", "pose_robustness",
@@ -139,12 +139,13 @@ def _params(plant, k, c):
 class _Loop:
     """The symbolic pieces of one plant + controller loop (built once, reused by every run).
 
-    ``compiled``: use :func:`aris_ctrl.codegen.compiled_plant` (C, no derivatives) — for the
+    ``compiled``: use :func:`~aris_ctrl.numerics.codegen.compiled_plant` (C, no derivatives) — for
+    the
     sampled loop, which needs no Jacobian; the continuous loop's BDF needs exact ones."""
 
     def __init__(self, plant, dp: DesignPlant, K, k=None, c=None, compiled: bool = False):
         if compiled:
-            from .codegen import compiled_plant
+            from ..numerics.codegen import compiled_plant
 
             plant = compiled_plant(plant)
         self.plant, self.dp, self.K = plant, dp, K
@@ -361,7 +362,7 @@ def dwell_amplitude(f_hz: float, axis: int, amplitude_ft: float) -> float:
 
 def _tustin_map(Kc, Kd):
     """``(M, N)`` with ``x_d = M x_c + N y`` the state of ``Kd`` (Kc by Tustin, as
-    :func:`aris_ctrl.synthesis.discretize`) that matches ``Kc``'s state ``x_c`` with input
+    :func:`aris_ctrl.design.synthesis.discretize`) that matches ``Kc``'s state ``x_c`` with input
     ``y``: ``M = I − A h/2``, ``N = −(h/2) B``; None when ``Kd`` is not ``Kc``'s Tustin
     realization."""
     h = float(Kd.dt)

@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError, ModelFileWarning
+from ..errors import ModelFileError, ModelFileWarning
 
 __all__ = [
     "Accelerometer",
@@ -468,7 +468,7 @@ def _home_through(lk: Linkage) -> tuple[np.ndarray, np.ndarray]:
 
 def nominal_model_path() -> Path:
     """Path of the embedded nominal model file (``models/aris_nominal.toml``)."""
-    return Path(__file__).resolve().parent / "data" / "aris_nominal.toml"
+    return Path(__file__).resolve().parents[1] / "data" / "aris_nominal.toml"
 
 
 # --------------------------------------------------------------------------- parsing

@@ -1,4 +1,4 @@
-"""The ARIS truth model and nonlinear Kane model, built with :mod:`aris_ctrl.kane`.
+"""The ARIS truth model and nonlinear Kane model, built with :mod:`aris_ctrl.mechanics.kane`.
 
 Frames and conventions
 ----------------------
@@ -53,8 +53,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..model.data import Model
 from . import kane
-from .params import Model
 
 __all__ = [
     "CHAIN",

@@ -1,17 +1,17 @@
 """Inverse kinematics of all the linkages, their singular (full-extension) limits, and the
 flotor's rattle space — the role the reference gave its CAD package, ENVISION (§2, fig. 3).
 
-Everything here is built from the one definition of a linkage in :mod:`aris_ctrl.plant`:
-the closed-form inverse :func:`~aris_ctrl.plant.chain_inverse` is the analytic start and
-the forward kinematics :func:`~aris_ctrl.plant.chain_kinematics` (which interprets
-:data:`~aris_ctrl.plant.CHAIN`) is the closure that Newton's method refines and that the
+Everything here is built from the one definition of a linkage in :mod:`aris_ctrl.mechanics.plant`:
+the closed-form inverse :func:`~aris_ctrl.mechanics.plant.chain_inverse` is the analytic start and
+the forward kinematics :func:`~aris_ctrl.mechanics.plant.chain_kinematics` (which interprets
+:data:`~aris_ctrl.mechanics.plant.CHAIN`) is the closure that Newton's method refines and that the
 reported residual measures.  The numeric CasADi Functions are built once per model by
 :class:`Kinematics`.
 
 Pose
 ----
 A flotor pose is the 6-vector ``[r, theta]`` of the simulation state
-(:mod:`aris_ctrl.plant`): ``r`` the mass centre's displacement from home, ft, in the home
+(:mod:`aris_ctrl.mechanics.plant`): ``r`` the mass centre's displacement from home, ft, in the home
 frame H (the rack's own axes at home); ``theta`` body-fixed 1-2-3 angles (roll, pitch,
 yaw) from H to the flotor frame F, rad.
 
@@ -39,7 +39,7 @@ rank, and the linkage can push the flotor no further.  Two measures, both report
   text-book "span = pushrod + arm" and "span = |pushrod − arm|".  The span margin is
   ``min(s_ext − s, s − s_fold)``: positive inside, 0 at the limit, and negative — the
   distance beyond the extreme, ft — for a pose the linkage cannot reach (``|reach| > 1``
-  in :func:`~aris_ctrl.plant.chain_inverse`).
+  in :func:`~aris_ctrl.mechanics.plant.chain_inverse`).
 
 Close to the limit the span margin goes as ``τ²`` (a double root): ``τ = 0.05`` is a span
 within a few 1e-4 ft of its extreme.  The *nearest* linkage of a pose is the one with the
@@ -64,8 +64,8 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import ArisError, SingularConfigurationError
-from .params import JOINT_NAMES, Model
+from ..errors import ArisError, SingularConfigurationError
+from ..model.data import JOINT_NAMES, Model
 from .plant import _home_branch, _pose_kinematics, chain_inverse, chain_kinematics
 
 __all__ = [
@@ -84,7 +84,8 @@ __all__ = [
     "pose_vector",
 ]
 
-#: The simulator's default full-extension threshold on the transmission (aris_ctrl.simulate).
+#: The simulator's default full-extension threshold on the transmission
+#: (aris_ctrl.analysis.simulate).
 DEFAULT_TRANSMISSION_LIMIT = 0.05
 
 #: Largest closure residual (ft, DCM elements) accepted as a solution.
@@ -143,7 +144,7 @@ def pose_vector(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray
 
 def dcm_to_euler123(R) -> np.ndarray:
     """Body-fixed 1-2-3 angles of a DCM (columns: turned axes in the original frame) —
-    the inverse of :func:`aris_ctrl.plant.euler123` for |pitch| < 90°."""
+    the inverse of :func:`aris_ctrl.mechanics.plant.euler123` for |pitch| < 90°."""
     R = np.asarray(R, float)
     return np.array([np.arctan2(-R[1, 2], R[2, 2]),
                      np.arctan2(R[0, 2], np.hypot(R[0, 0], R[0, 1])),
@@ -163,7 +164,7 @@ class Margin:
     transmission : ndarray
         ``cos Q2 cos Q3`` on the home branch (1 at home, 0 at the limit; 0 when out of reach).
     reach : ndarray
-        ``c/√(a² + b²)`` of :func:`~aris_ctrl.plant.chain_inverse`: +1 fully extended,
+        ``c/√(a² + b²)`` of :func:`~aris_ctrl.mechanics.plant.chain_inverse`: +1 fully extended,
         −1 folded, beyond ±1 out of reach.
     span : ndarray
         ``|O F1|``, ft.
@@ -483,7 +484,8 @@ class Kinematics:
         translate : (3,) ft, H axes;  rotate : (3,) rad, body 1-2-3 from H
             Or ``pose``, the 6-vector (or a 12-state).
         start : {"analytic", "home"}
-            Newton's start: the closed-form solution (:func:`~aris_ctrl.plant.chain_inverse`,
+            Newton's start: the closed-form solution
+            (:func:`~aris_ctrl.mechanics.plant.chain_inverse`,
             normally exact to round-off, so Newton only verifies it), or all angles zero,
             continued along the straight path from home in steps of at most
             :data:`HOME_STEP` (independent of the closed form; ~2 ms a pose).
@@ -723,7 +725,7 @@ def _span_extremes(lk, p_Fo, R_F):
     """The span's singular lengths along its current direction (module docstring).
 
     The cross flexure F1 and the O→F1 vector in F_i axes are formed as in
-    :func:`~aris_ctrl.plant.chain_inverse` (the pose's flexure point, not a chain's)."""
+    :func:`~aris_ctrl.mechanics.plant.chain_inverse` (the pose's flexure point, not a chain's)."""
     R_Fi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
     F1 = p_Fo - ca.mtimes(R_Fi, ca.SX(lk.flotor_com.reshape(3, 1)))
     w = ca.mtimes(R_Fi.T, F1 - ca.SX(lk.lower_stinger.reshape(3, 1)))

@@ -19,7 +19,7 @@ Schema (every table and key; anything else is rejected with a
 ``[disturbance]`` ``stator_acceleration_ug`` (µg/√Hz), ``stator_angular_acceleration``
                   (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz).
 ``[weights.acceleration]`` ``dc_gain``, ``hf_gain``, ``zero_hz``, ``order``, ``rolloff_hz``,
-                  ``rolloff_order`` (see :class:`aris_ctrl.design_plant.Weights`).
+                  ``rolloff_order`` (see :class:`aris_ctrl.design.plant.Weights`).
 ``[weights.rattle]`` ``corner_hz``.
 ``[weights.effort]`` ``weight``, ``corner_hz``, ``hf_ratio``.
 ``[weights.input_uncertainty]`` ``translation``, ``rotation`` (β, per unit command; 0: no
@@ -47,13 +47,13 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .design_plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
-from .errors import DesignFileError
+from ..errors import DesignFileError
+from .plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
 
 __all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
            "design_plant"]
 
-#: Synthesis methods a design file may name (see :mod:`aris_ctrl.synthesis`).
+#: Synthesis methods a design file may name (see :mod:`aris_ctrl.design.synthesis`).
 METHODS = ("lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state")
 
 
@@ -104,7 +104,7 @@ class DesignSpec:
 
 def designs_dir() -> Path:
     """The repository's ``designs/`` folder (next to ``aris_ctrl/``)."""
-    return Path(__file__).resolve().parents[1] / "designs"
+    return Path(__file__).resolve().parents[2] / "designs"
 
 
 class _Reader:
@@ -352,7 +352,7 @@ def design_model(spec: DesignSpec):
     reports, are not repeated here)."""
     import warnings
 
-    from .params import load_model
+    from ..model.data import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -365,10 +365,10 @@ def design_model(spec: DesignSpec):
 
 
 def design_plant(spec: DesignSpec, linear, model, info: dict | None = None):
-    """The design plant of a design file: :func:`aris_ctrl.design_plant.build_design_plant`
+    """The design plant of a design file: :func:`aris_ctrl.design.plant.build_design_plant`
     of ``linear`` (the linearized ``model``) with the file's actuators, sensors,
     disturbance levels, weights and digital delay (``delay_samples`` sample periods)."""
-    from .design_plant import build_design_plant
+    from .plant import build_design_plant
 
     return build_design_plant(linear, model, spec.actuators, spec.sensors, spec.disturbance,
                               spec.weights, info=info,

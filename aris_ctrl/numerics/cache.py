@@ -23,9 +23,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__
-from .params import Model
-from .plant import ArisPlant, build_plant
+from .. import __version__
+from ..mechanics.plant import ArisPlant, build_plant
+from ..model.data import Model
 
 __all__ = ["cache_dir", "model_key", "load_or_build", "FUNCTIONS"]
 

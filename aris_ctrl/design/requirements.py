@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .design_plant import MICRO_G
-from .errors import ArisError
+from ..errors import ArisError
+from .plant import MICRO_G
 
 __all__ = ["iss_requirement", "third_octave_bands", "band_rms", "check_requirement",
            "RequirementResult", "iss_like_stator_acceleration", "load_stator_series",

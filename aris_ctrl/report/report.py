@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = ["write_report", "ReportExistsError", "failed_checks", "plot_transmissibility"]
 
-from .errors import ArisError
+from ..errors import ArisError
 
 
 class ReportExistsError(ArisError):
@@ -43,7 +43,7 @@ def isolation_targets(merits: dict) -> list[dict]:
     """The isolation targets, per frequency and axis: the value judged (nonlinear loop when
     validated, else the linear prediction of the sampled loop), the limit and the verdict;
     plus the quasi-static pass-through (linear, sampled loop)."""
-    from .gains import PASS_THROUGH_DB
+    from ..io.gains import PASS_THROUGH_DB
 
     lin = merits["transmissibility_linear_db"]
     nonlin = _nonlinear(merits)
@@ -148,7 +148,7 @@ def plot_transmissibility(merits: dict, path=None):
 
 def write_report(report, out_dir, force: bool = False) -> Path:
     """Write ``out_dir`` (PNG plots, ``summary.md``, ``merits.json``) for a
-    :class:`aris_ctrl.gains.DesignReport`."""
+    :class:`aris_ctrl.io.gains.DesignReport`."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
@@ -159,7 +159,7 @@ def write_report(report, out_dir, force: bool = False) -> Path:
         plot_transmissibility(merits, tmp / "transmissibility.png")
         pngs = ["transmissibility.png"]
         if report.requirement is not None:
-            from .requirements import plot_requirement
+            from ..design.requirements import plot_requirement
 
             plot_requirement(report.requirement, tmp / "requirement.png")
             pngs.append("requirement.png")

@@ -8,7 +8,7 @@ round-off at the operating point: no step size, no truncation.  The result is a
 :class:`control.StateSpace` with named states, inputs and outputs.
 
 States (12), ``coordinates="pose"`` (default) — the flotor pose and twist, the simulation
-state of :mod:`aris_ctrl.simulate`:
+state of :mod:`aris_ctrl.analysis.simulate`:
     ``x, y, z``        mass-centre displacement from home, ft, H axes;
     ``roll, pitch, yaw`` body 1-2-3 angles taking H into F, rad;
     ``vx, vy, vz``     mass-centre velocity relative to the stator, ft/s, H axes (= ẋ, ẏ, ż);
@@ -46,8 +46,8 @@ import casadi as ca
 import control as ct
 import numpy as np
 
-from .errors import ArisError, SingularConfigurationError
-from .plant import STATE_NAMES, ArisPlant
+from ..errors import ArisError, SingularConfigurationError
+from ..mechanics.plant import STATE_NAMES, ArisPlant
 
 __all__ = ["OperatingPoint", "linearize", "output_names", "plant_functions",
            "operating_point", "find_equilibrium", "joint_coordinate_transform",
@@ -232,7 +232,7 @@ def find_equilibrium(plant: ArisPlant, w0=None, x_guess=None, *, stiffness=None,
     Parameters
     ----------
     w0 : array_like (n_inputs,) or dict, optional
-        Constant inputs (name → value as in :func:`aris_ctrl.simulate.simulate`); none by
+        Constant inputs (name → value as in :func:`aris_ctrl.analysis.simulate.simulate`); none by
         default, which gives home.
     x_guess : array_like (12,), optional
         Starting state (home by default); its twist is ignored (set to zero).
@@ -322,15 +322,15 @@ def linearize(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=Non
     Parameters
     ----------
     plant : ArisPlant
-        From :func:`aris_ctrl.plant.build_plant` (a reduced-mass model gives the reference's
-        linearized reduced-mass model, §8, with the same signals).
+        From :func:`aris_ctrl.mechanics.plant.build_plant` (a reduced-mass model gives the
+        reference's linearized reduced-mass model, §8, with the same signals).
     x0 : array_like (12,), optional
         Operating state (pose coordinates); must be an equilibrium with ``w0``
         (|ẋ| ≤ ``equilibrium_tol``) — :func:`find_equilibrium` finds one.
     w0 : array_like (n_inputs,) or dict, optional
         Operating inputs (name → value for a dict).
     stiffness, damping, dist_point, dist_frame :
-        As for :func:`aris_ctrl.simulate.simulate` (default: the model file's).
+        As for :func:`aris_ctrl.analysis.simulate.simulate` (default: the model file's).
     all_angles : bool
         Output all 6n joint angles instead of actuator 1's six.
     coordinates : {"pose", "joint"}

@@ -12,7 +12,7 @@ A file holds
 ``stiffness, damping``     joint stiffness lbf·ft/rad and damping lbf·ft·s/rad (6n each)
 ``dist_point``             where the direct force acts, ft from the mass centre, F axes
 ``dist_frame``             ``'flotor'`` or ``'stator'`` (axes of fd_*, td_*)
-``coordinates``            ``'pose'`` or ``'joint'`` (see :mod:`aris_ctrl.linearize`)
+``coordinates``            ``'pose'`` or ``'joint'`` (see :mod:`aris_ctrl.analysis.linearize`)
 ``units``                  the unit system (``.mat``: a struct; ``.npz``: ``units_<quantity>``)
 ``model_name, model_file``
 ``model_sha256``           SHA-256 of the model file's bytes
@@ -35,10 +35,10 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from . import __version__
-from .errors import ArisError
-from .linearize import OperatingPoint, signal_units
-from .params import INTERNAL_UNITS, Model
+from .. import __version__
+from ..analysis.linearize import OperatingPoint, signal_units
+from ..errors import ArisError
+from ..model.data import INTERNAL_UNITS, Model
 
 __all__ = ["FORMATS", "save_linear_model", "load_linear_model", "matlab_dir"]
 
@@ -51,7 +51,7 @@ _NAME_KEYS = ("state_names", "input_names", "output_names",
 
 def matlab_dir() -> Path:
     """The folder holding ``aris_load.m`` (add it to the MATLAB/Octave path)."""
-    return Path(__file__).resolve().parent / "matlab"
+    return Path(__file__).resolve().parents[1] / "matlab"
 
 
 def _contents(sys: ct.StateSpace, model: Model, op: OperatingPoint, coordinates: str) -> dict:
@@ -113,7 +113,7 @@ def _write_npz(fh, data: dict) -> None:
 
 def save_linear_model(path, sys: ct.StateSpace, model: Model, op: OperatingPoint, *,
                       coordinates: str = "pose", force: bool = False) -> Path:
-    """Write ``sys`` (from :func:`aris_ctrl.linearize.linearize`) to ``path``.
+    """Write ``sys`` (from :func:`aris_ctrl.analysis.linearize.linearize`) to ``path``.
 
     Parameters
     ----------
@@ -123,7 +123,7 @@ def save_linear_model(path, sys: ct.StateSpace, model: Model, op: OperatingPoint
     model : params.Model
         The model the plant was built from (name, file SHA-256, mass variant).
     op : OperatingPoint
-        Where ``sys`` was linearized (:func:`aris_ctrl.linearize.operating_point`).
+        Where ``sys`` was linearized (:func:`aris_ctrl.analysis.linearize.operating_point`).
     coordinates : {"pose", "joint"}
         The state set ``sys`` uses.
     force : bool

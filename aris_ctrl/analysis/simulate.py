@@ -2,10 +2,11 @@
 
 * **No Python in the right-hand side**: the input signals are CasADi expressions of time
   inside the ODE; the integrator returns a whole chunk of the output grid per call.  The
-  plant's Functions run as compiled C when a C compiler exists (:mod:`aris_ctrl.codegen`;
+  plant's Functions run as compiled C when a C compiler exists (:mod:`aris_ctrl.numerics.codegen`;
   compiled once per model, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
 * **Closure**: the state is the flotor pose and twist; the 48 angles come from each
-  linkage's closed-form inverse kinematics (:func:`aris_ctrl.plant.chain_inverse`), so every
+  linkage's closed-form inverse kinematics (:func:`~aris_ctrl.mechanics.plant.chain_inverse`),
+  so every
   chain closes by construction (coordinate partitioning with exact projection).  The
   reported closure error is the forward-kinematics residual of every chain at every output
   time — what remains is round-off.
@@ -30,9 +31,9 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from .codegen import compiled_plant
-from .errors import ArisError, FullExtensionError
-from .plant import ArisPlant, TruthModel
+from ..errors import ArisError, FullExtensionError
+from ..mechanics.plant import ArisPlant, TruthModel
+from ..numerics.codegen import compiled_plant
 
 __all__ = ["Signal", "SimulationResult", "FullExtensionEvent", "simulate", "simulate_truth",
            "initial_state"]

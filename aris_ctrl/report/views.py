@@ -29,8 +29,8 @@ from matplotlib import animation
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from .errors import ArisError
-from .kinematics import Kinematics, RattleSpace, WorkspaceBoundary
+from ..errors import ArisError
+from ..mechanics.kinematics import Kinematics, RattleSpace, WorkspaceBoundary
 
 __all__ = ["Configuration", "configuration", "draw_configuration", "draw_closeup", "margin_label",
            "plot_pose", "plot_times", "animate", "plot_rattle_space", "save_figure"]

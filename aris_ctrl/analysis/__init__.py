@@ -1,0 +1,1 @@
+"""Analysis: simulation, linearization and modal analysis of the plant."""

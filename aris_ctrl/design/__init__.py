@@ -1,0 +1,1 @@
+"""Controller design: design files, the generalized plant, synthesis, validation."""

@@ -1,0 +1,1 @@
+"""Input/output: linear-model export, gain files, the C controller export."""

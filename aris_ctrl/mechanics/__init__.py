@@ -1,0 +1,1 @@
+"""Mechanics: the generic Kane's-method engine, linkage kinematics, the ARIS plant."""

@@ -1,0 +1,1 @@
+"""Model data: the validated physical data classes and the model-file reader."""

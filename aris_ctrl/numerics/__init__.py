@@ -1,0 +1,1 @@
+"""Numerics: compile a CasADi Function to C; the on-disk model cache."""

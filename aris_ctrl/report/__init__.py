@@ -1,0 +1,1 @@
+"""Reports: the design report and the matplotlib views."""
