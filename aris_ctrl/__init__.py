@@ -11,6 +11,9 @@ The pipeline, stage by stage (each module imports only from those above it):
 import os
 from importlib.metadata import PackageNotFoundError, version
 
+STAGES = ("errors", "conventions", "files", "numerics", "model", "mechanics", "analysis",
+          "io", "design", "report", "paper", "cli")
+
 # The toolbox's matrices are small (at most ~100 × 100): BLAS threads only cost.  With
 # OpenBLAS's default threading an H∞ synthesis on the design plant takes 20–70 s when the
 # machine is busy, 1.7 s single-threaded.  Effective only when aris_ctrl is imported before

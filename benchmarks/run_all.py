@@ -110,6 +110,7 @@ def bench_build(repeat: int) -> dict:
 
 def bench_eval(plant, repeat: int, cache_dir) -> dict:
     """Per-evaluation cost of the right-hand side, interpreted and compiled."""
+    from aris_ctrl.analysis import compiled
     from aris_ctrl.numerics import codegen
 
     n = 1000
@@ -146,7 +147,7 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
              P[12 * plant.n_act:12 * plant.n_act + 3], P[12 * plant.n_act + 3:])
     out["rhs_interpreted"] = per_eval(plant.rhs, split)
     out["rhs_interpreted_call"] = per_call(plant.rhs, [a[:, 0] for a in split])
-    g = codegen.guarded_rhs(plant, compile=False)
+    g = compiled.guarded_rhs(plant, compile=False)
     out["instructions"]["guarded rhs (rhs + guard, one IK)"] = g.n_instructions()
     args = (X, W, P, np.full((1, n), 0.025))
     out["guarded_interpreted"] = per_eval(g, args)
@@ -154,7 +155,7 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
     info = codegen.build_info(g, cache_dir, jacobian=False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", codegen.CompileWarning)
-        gc = codegen.guarded_rhs(plant, cache_dir)
+        gc = compiled.guarded_rhs(plant, cache_dir)
     out["compile_wall_s"] = time.perf_counter() - t0 if info is None else None
     out["build_info"] = codegen.build_info(g, cache_dir, jacobian=False)
     out["compiled"] = gc.class_name() == "External"
@@ -214,6 +215,7 @@ def _no_compile():
 
 def bench_simulation(repeat: int, cache_dir) -> dict:
     """Figures 2 (constant) and 1 (sine): the paper's model (low stiffness, no umbilicals)."""
+    from aris_ctrl.analysis import compiled
     from aris_ctrl.analysis.simulate import Signal, simulate
     from aris_ctrl.mechanics.plant import build_plant
     from aris_ctrl.numerics import codegen
@@ -229,7 +231,7 @@ def bench_simulation(repeat: int, cache_dir) -> dict:
     plants = {"interpreted": interp}
     if codegen.compiler() is not None:
         base = build_plant(model)
-        plants["compiled"] = base if native else codegen.compiled_plant(base, cache_dir)
+        plants["compiled"] = base if native else compiled.compiled_plant(base, cache_dir)
     results = {}
     for mode, plant in plants.items():
         for name, inputs in scenarios.items():
@@ -268,8 +270,8 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     settings: right-hand-side evaluations and the integrator's own wall time."""
     import casadi as ca
 
+    from aris_ctrl.analysis import compiled
     from aris_ctrl.analysis.simulate import _DEFAULT_OPTS
-    from aris_ctrl.numerics import codegen
 
     n = plant.n_act
     k, c, rd, df = plant.default_parameters()
@@ -278,7 +280,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     w[n] = 1.0
     out = {}
     for mode in ("interpreted", "compiled"):
-        g = codegen.guarded_rhs(plant, cache_dir, compile=(mode == "compiled"))
+        g = compiled.guarded_rhs(plant, cache_dir, compile=(mode == "compiled"))
         if mode == "compiled" and g.class_name() != "External":
             continue
         x = ca.MX.sym("x", 12)
@@ -314,7 +316,11 @@ def _profile(fn, top: int = 10) -> list:
 
 
 def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
-    from aris_ctrl.analysis.linearize import _jacobian_function, linearize
+    from aris_ctrl.analysis.linearize import (
+        compiled_linearization,
+        linearization_function,
+        linearize,
+    )
     from aris_ctrl.mechanics.plant import build_plant
     from aris_ctrl.numerics import codegen
 
@@ -323,7 +329,7 @@ def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
     linearize(plant)
     first = time.perf_counter() - t0
     med, _ = _median_time(lambda: linearize(plant), repeat)
-    F = _jacobian_function(plant, False)
+    F = linearization_function(plant, False)
     out = {"first_call_s": first, "warm_s": med, "instructions": F.n_instructions()}
     k, c, rd, df = plant.default_parameters()
     args = (np.zeros(12), np.zeros(plant.n_act + 12), np.r_[k, c, rd, df])
@@ -331,7 +337,7 @@ def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
     have = codegen.build_info(F, cache_dir, jacobian=False)
     if have or compile_it:
         t0 = time.perf_counter()
-        Fc = codegen.compiled_linearization(plant, cache_dir=cache_dir)
+        Fc = compiled_linearization(plant, cache_dir=cache_dir)
         if have is None:
             out["compile_wall_s"] = time.perf_counter() - t0
         if Fc.class_name() == "External":
@@ -405,6 +411,7 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
 
     JSON stages: ``ready`` (set-up, synthesis, the compile step timed on its own),
     ``closed_loop`` (``repeat`` runs), ``bound`` (what one sample costs)."""
+    from aris_ctrl.analysis.compiled import compiled_plant
     from aris_ctrl.design import synthesis as syn
     from aris_ctrl.design.validate import TRANSMISSION_LIMIT, simulate_closed_loop
     from aris_ctrl.io.gains import method_options
@@ -424,7 +431,7 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
         names = ("rhs", "inverse", "outputs")
         cached = all(codegen.build_info(getattr(plant, nm), jacobian=False) for nm in names)
         t0 = time.perf_counter()
-        cp = codegen.compiled_plant(plant)
+        cp = compiled_plant(plant)
         compile_s = time.perf_counter() - t0
         compiled_functions = list(cp.info.get("compiled") or ())
         for nm in names:  # what each library's build recorded (its gcc time, its size)
@@ -764,7 +771,7 @@ def report(R: dict) -> str:
           "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
                        if s["simulate_uses_codegen"] else
                        "The simulator does not use compiled code yet: *compiled* is "
-                       "`simulate(codegen.compiled_plant(plant), …)` (rhs, inverse "
+                       "`simulate(compiled.compiled_plant(plant), …)` (rhs, inverse "
                        "kinematics and outputs compiled; the change proposed for "
                        "`simulate.py` does exactly this)."), "",
           "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "

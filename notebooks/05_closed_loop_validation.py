@@ -31,7 +31,7 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aris_ctrl.numerics.cache import load_or_build
+from aris_ctrl.mechanics.plant_cache import load_or_build
 from aris_ctrl.design.spec import design_model, designs_dir, load_design
 from aris_ctrl.io.gains import run_design
 from aris_ctrl.design.requirements import check_requirement, iss_like_stator_acceleration, plot_requirement

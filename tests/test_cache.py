@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aris_ctrl.numerics.cache import load_or_build, model_key
+from aris_ctrl.mechanics.plant_cache import load_or_build, model_key
 
 
 def test_cache_hit_then_corrupt_entry_is_rebuilt(tmp_path, single_model, single_plant):

@@ -13,6 +13,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from aris_ctrl.analysis import compiled
+from aris_ctrl.analysis.linearize import compiled_linearization, linearization_function
+from aris_ctrl.io.controller_c import export_controller_c
 from aris_ctrl.numerics import codegen
 
 
@@ -61,8 +64,8 @@ def sim_rhs(single_plant, cache_dir):
     with pytest.MonkeyPatch.context() as mp:  # session scope: before the autouse fixture
         mp.delenv("ARIS_CTRL_COMPILE", raising=False)
         mp.delenv("ARIS_CTRL_CFLAGS", raising=False)
-        f = codegen.guarded_rhs(single_plant, cache_dir, compile=False)
-        fc = codegen.guarded_rhs(single_plant, cache_dir)
+        f = compiled.guarded_rhs(single_plant, cache_dir, compile=False)
+        fc = compiled.guarded_rhs(single_plant, cache_dir)
     return f, fc
 
 
@@ -114,11 +117,11 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
     trajectory as the interpreted plant."""
     from aris_ctrl.analysis.simulate import Signal, simulate
 
-    cp = codegen.compiled_plant(single_plant, cache_dir)
+    cp = compiled.compiled_plant(single_plant, cache_dir)
     assert cp is not single_plant
     assert all(getattr(cp, n).class_name() == "External" for n in ("rhs", "inverse", "outputs"))
-    assert codegen.compiled_plant(single_plant, cache_dir) is cp  # one copy per plant
-    assert codegen.compiled_plant(cp, cache_dir) is cp
+    assert compiled.compiled_plant(single_plant, cache_dir) is cp  # one copy per plant
+    assert compiled.compiled_plant(cp, cache_dir) is cp
     grid = np.linspace(0.0, 1.0, 21)
     inputs = {"fd_x": Signal.constant(1.0), "f_act1": Signal.sine(0.5, 3.0)}
     a = simulate(single_plant, grid, inputs)
@@ -130,7 +133,7 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
 
 
 def test_cache_reuses_the_library(single_plant, cache_dir):
-    f = codegen.guarded_rhs(single_plant, compile=False)
+    f = compiled.guarded_rhs(single_plant, compile=False)
     lib = codegen.library_path(f, cache_dir, jacobian=False)
     assert lib.exists()  # built by the fixture
     info = codegen.build_info(f, cache_dir, jacobian=False)
@@ -177,10 +180,8 @@ def test_exact_jacobian_in_the_same_library(cache_dir):
                     reason="the linearization's C (~0.24 M instructions for one linkage) takes "
                            "~30 s to compile even at -O0; set ARIS_CTRL_SLOW_TESTS=1")
 def test_compiled_linearization(single_plant, cache_dir):
-    from aris_ctrl.analysis.linearize import _jacobian_function
-
-    F = _jacobian_function(single_plant, False)
-    Fc = codegen.compiled_linearization(single_plant, cache_dir=cache_dir,
+    F = linearization_function(single_plant, False)
+    Fc = compiled_linearization(single_plant, cache_dir=cache_dir,
                                         flags=("-O0", "-fPIC", "-shared"))
     assert Fc.class_name() == "External"
     x = _random_states(1).ravel()
@@ -233,7 +234,7 @@ int main(void)
 
 
 def _run_controller(tmp_path, Ad, Bd, Cd, Dd, Y, name):
-    src = codegen.export_controller_c(Ad, Bd, Cd, Dd, tmp_path / f"{name}.c", name, dt=1e-3)
+    src = export_controller_c(Ad, Bd, Cd, Dd, tmp_path / f"{name}.c", name, dt=1e-3)
     nu, ny = np.atleast_2d(Dd).shape
     main = tmp_path / "main.c"
     main.write_text(MAIN.format(name=name, ny=ny, nu=nu, steps=len(Y)))
@@ -273,13 +274,13 @@ def test_exported_static_gain(tmp_path):
 
 def test_export_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="identifier"):
-        codegen.export_controller_c(np.eye(1), [[1.0]], [[1.0]], [[0.0]], tmp_path / "a.c",
+        export_controller_c(np.eye(1), [[1.0]], [[1.0]], [[0.0]], tmp_path / "a.c",
                                     "2bad")
     with pytest.raises(ValueError, match="non-finite"):
-        codegen.export_controller_c(np.eye(1) * np.nan, [[1.0]], [[1.0]], [[0.0]],
+        export_controller_c(np.eye(1) * np.nan, [[1.0]], [[1.0]], [[0.0]],
                                     tmp_path / "a.c", "ok")
     with pytest.raises(ValueError):
-        codegen.export_controller_c(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), [[0.0]],
+        export_controller_c(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), [[0.0]],
                                     tmp_path / "a.c", "ok")
     assert not (tmp_path / "a.c").exists()
 
@@ -289,5 +290,5 @@ def test_no_warning_when_compiled(single_plant, cache_dir):
     assert shutil.which(codegen.compiler())
     with warnings.catch_warnings():
         warnings.simplefilter("error", codegen.CompileWarning)
-        codegen.compile_function(codegen.guarded_rhs(single_plant, compile=False), cache_dir,
+        codegen.compile_function(compiled.guarded_rhs(single_plant, compile=False), cache_dir,
                                  jacobian=False)

@@ -48,6 +48,7 @@ import numpy as np
 
 from ..errors import ArisError, SingularConfigurationError
 from ..mechanics.plant import STATE_NAMES, ArisPlant
+from ..numerics.codegen import cflags, compile_function
 
 __all__ = ["OperatingPoint", "linearize", "output_names", "plant_functions",
            "operating_point", "find_equilibrium", "joint_coordinate_transform",
@@ -126,21 +127,15 @@ def signal_units(names) -> tuple:
     return tuple(out)
 
 
-def _split(plant: ArisPlant, P):
-    n = plant.n_act
-    return P[:6 * n], P[6 * n:12 * n], P[12 * n:12 * n + 3], P[12 * n + 3]
-
-
 def plant_functions(plant: ArisPlant, all_angles: bool = False) -> ca.Function:
     """``(x, w, params) → (ẋ, y)`` as one CasADi Function (params as in OperatingPoint)."""
     n = plant.n_act
     x = ca.SX.sym("x", 12)
     w = ca.SX.sym("w", n + 12)
-    P = ca.SX.sym("P", 12 * n + 4)
-    args = (x, w, *_split(plant, P))
-    xdot = plant.rhs(*args)
-    out = plant.outputs(*args)
-    q, accel, gap = out[0], out[9], out[10]
+    P = ca.SX.sym("P", plant.n_parameters)
+    xdot = plant.rhs(x, w, *plant.split_parameters(P))
+    out = plant.named_outputs(x, w, P)
+    q, accel, gap = out["q"], out["accel"], out["gap"]
     y = ca.vertcat(x[0:6], accel, gap, q if all_angles else q[0:6])
     return ca.Function("aris_xy", [x, w, P], [xdot, y], ["x", "w", "p"], ["xdot", "y"])
 
@@ -149,7 +144,7 @@ def _cache(plant: ArisPlant) -> dict:
     return plant.info.setdefault("_linearize", {})
 
 
-def _jacobian_function(plant: ArisPlant, all_angles: bool) -> ca.Function:
+def linearization_function(plant: ArisPlant, all_angles: bool) -> ca.Function:
     """``(x, w, p) → (A, B, C, D, ẋ)``, built once per plant and output set.
 
     One symbolic Jacobian of ``[ẋ; y]`` with respect to ``[x; w]`` on the SX graph (about
@@ -162,7 +157,7 @@ def _jacobian_function(plant: ArisPlant, all_angles: bool) -> ca.Function:
         F = plant_functions(plant, all_angles)
         x = ca.SX.sym("x", 12)
         w = ca.SX.sym("w", plant.n_act + 12)
-        P = ca.SX.sym("P", 12 * plant.n_act + 4)
+        P = ca.SX.sym("P", plant.n_parameters)
         xdot, y = F(x, w, P)
         J = ca.jacobian(ca.vertcat(xdot, y), ca.vertcat(x, w))
         cache[key] = ca.Function(
@@ -172,17 +167,30 @@ def _jacobian_function(plant: ArisPlant, all_angles: bool) -> ca.Function:
     return cache[key]
 
 
+def compiled_linearization(plant: ArisPlant, all_angles: bool = False, cache_dir=None,
+                           flags=None) -> ca.Function:
+    """The linearization ``(x, w, p) → (A, B, C, D, ẋ)`` of
+    :func:`linearization_function`, compiled (its own derivatives are not generated).
+
+    The eight-linkage Jacobian is large (~0.5 M instructions): the first compile takes
+    minutes; the library is then reused from the cache."""
+    cache = _cache(plant)
+    key = ("compiled", bool(all_angles), str(cache_dir), cflags(flags))
+    if key not in cache:
+        cache[key] = compile_function(linearization_function(plant, all_angles), cache_dir,
+                                      jacobian=False, flags=flags)
+    return cache[key]
+
+
 def operating_point(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=None,
                     dist_point=None, dist_frame="flotor") -> OperatingPoint:
-    """Assemble an operating point (home at rest with no input by default)."""
-    from .simulate import _plant_params  # the one place plant parameters are assembled
-
+    """Assemble an operating point (home at rest with no input by default; the parameters
+    as :meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`)."""
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float).ravel()
     w0 = np.zeros(plant.n_act + 12) if w0 is None else _input_vector(plant, w0)
     if x0.shape != (12,) or w0.shape != (plant.n_act + 12,):
         raise ValueError(f"x0 must have 12 and w0 {plant.n_act + 12} entries")
-    return OperatingPoint(x0, w0, _plant_params(plant, stiffness, damping, dist_point,
-                                                dist_frame))
+    return OperatingPoint(x0, w0, plant.parameters(stiffness, damping, dist_point, dist_frame))
 
 
 def _input_vector(plant: ArisPlant, w0) -> np.ndarray:
@@ -198,7 +206,7 @@ def _input_vector(plant: ArisPlant, w0) -> np.ndarray:
 
 def linear_matrices(plant: ArisPlant, op: OperatingPoint, all_angles: bool = False):
     """``(A, B, C, D, ẋ)`` at ``op`` (pose coordinates), as numpy arrays; no checks."""
-    J = _jacobian_function(plant, all_angles)
+    J = linearization_function(plant, all_angles)
     return tuple(np.array(v) for v in J(op.x, op.w, op.params))
 
 

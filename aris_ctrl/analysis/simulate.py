@@ -33,7 +33,7 @@ from scipy.optimize import brentq
 
 from ..errors import ArisError, FullExtensionError
 from ..mechanics.plant import ArisPlant, TruthModel
-from ..numerics.codegen import compiled_plant
+from .compiled import compiled_plant
 
 __all__ = ["Signal", "SimulationResult", "FullExtensionEvent", "simulate", "simulate_truth",
            "initial_state"]
@@ -251,19 +251,6 @@ def _make_integrator(rhs_of, n_p, n_out, key_cache, key, opts):
     return F
 
 
-def _plant_params(plant: ArisPlant, stiffness, damping, dist_point, dist_frame):
-    k, c, rd, _ = plant.default_parameters()
-    if stiffness is not None:
-        k = np.broadcast_to(np.asarray(stiffness, float), k.shape).copy()
-    if damping is not None:
-        c = np.broadcast_to(np.asarray(damping, float), c.shape).copy()
-    if dist_point is not None:
-        rd = np.asarray(dist_point, float)
-    if dist_frame not in ("flotor", "stator"):
-        raise ValueError("dist_frame must be 'flotor' or 'stator'")
-    return np.concatenate([k, c, rd, [1.0 if dist_frame == "stator" else 0.0]])
-
-
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
              transmission_limit: float = 0.05, on_full_extension: str = "stop",
@@ -302,16 +289,14 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float)
     plant = compiled_plant(plant)  # C when a compiler exists (ARIS_CTRL_COMPILE=0: never)
     names = plant.input_names
-    p_num = _plant_params(plant, stiffness, damping, dist_point, dist_frame)
-    n_act = plant.n_act
+    p_num = plant.parameters(stiffness, damping, dist_point, dist_frame)
     sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
                             for k, v in (inputs or {}).items()))
     _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
 
     def rhs_of(x, t, P):
         w, _ = _inputs_expr(names, inputs, t)
-        xdot = plant.rhs(x, w, P[:6 * n_act], P[6 * n_act:12 * n_act],
-                         P[12 * n_act:12 * n_act + 3], P[12 * n_act + 3])
+        xdot = plant.rhs(x, w, *plant.split_parameters(P))
         # frozen (ẋ = 0) past half the limit: never integrate through a singular pose
         tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
         return ca.if_else(tau > 0.5 * transmission_limit, xdot, ca.MX.zeros(12))
@@ -436,15 +421,16 @@ def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
 
 def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
     n = len(t)
-    n_act = plant.n_act
     tsym = ca.SX.sym("t")
     w_expr, _ = _inputs_expr(names, inputs, tsym)
     W = np.array(ca.Function("w", [tsym], [w_expr]).map(n)(t.reshape(1, -1))).T
     P = np.tile(p_num.reshape(-1, 1), (1, n))
-    o = plant.outputs.map(n, "thread", 2)(X.T, W.T, P[:6 * n_act], P[6 * n_act:12 * n_act],
-                             P[12 * n_act:12 * n_act + 3], P[12 * n_act + 3:])
-    q, _reach, tau, length, closure, energy, kinetic, pos, _ud, _acc, _gap = (
-        np.array(v) for v in o)
+    k, c, rd, _ = plant.split_parameters(P)  # d_frame as a 1 × n row: P[-1:]
+    o = plant.outputs.map(n, "thread", 2).call(
+        {"x": X.T, "w": W.T, "k": k, "c": c, "r_d": rd, "d_frame": P[-1:]})
+    q, tau, length, closure, energy, kinetic, pos = (
+        np.array(o[name]) for name in ("q", "transmission", "length", "closure", "energy",
+                                       "kinetic", "position_S"))
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
         raise ArisError("simulation produced non-finite values")
     return SimulationResult(t=t, x=X, inputs=W, input_names=names, position_S=pos.T, q=q.T,

@@ -102,7 +102,7 @@ def _job(design, out_dir, force, validate, quiet):
 def _run_job(design, out_dir, force, validate, quiet):
     from ..design.spec import design_model, load_design
     from ..io.gains import run_design
-    from ..numerics.cache import load_or_build
+    from ..mechanics.plant_cache import load_or_build
 
     spec = load_design(design)
     do_val = spec.validation.enabled if validate is None else validate

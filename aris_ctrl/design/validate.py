@@ -139,13 +139,13 @@ def _params(plant, k, c):
 class _Loop:
     """The symbolic pieces of one plant + controller loop (built once, reused by every run).
 
-    ``compiled``: use :func:`~aris_ctrl.numerics.codegen.compiled_plant` (C, no derivatives) — for
+    ``compiled``: use :func:`~aris_ctrl.analysis.compiled.compiled_plant` (C, no derivatives) — for
     the
     sampled loop, which needs no Jacobian; the continuous loop's BDF needs exact ones."""
 
     def __init__(self, plant, dp: DesignPlant, K, k=None, c=None, compiled: bool = False):
         if compiled:
-            from ..numerics.codegen import compiled_plant
+            from ..analysis.compiled import compiled_plant
 
             plant = compiled_plant(plant)
         self.plant, self.dp, self.K = plant, dp, K

@@ -63,7 +63,9 @@ __all__ = [
     "build_plant",
     "build_truth",
     "euler123",
+    "DIST_POINT",
     "INPUT_NAMES",
+    "OUTPUT_NAMES",
     "STATE_NAMES",
 ]
 
@@ -79,6 +81,14 @@ CHAIN = (
 )
 
 STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
+
+#: The reference's test point for the direct force: 6 in along F1, F2, F3 from the mass
+#: centre, ft.
+DIST_POINT = (0.5, 0.5, 0.5)
+
+#: Names of the :attr:`ArisPlant.outputs` Function's results, in order.
+OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "kinetic",
+                "position_S", "udot", "accel", "gap")
 
 
 def INPUT_NAMES(n_act: int) -> tuple:
@@ -213,9 +223,14 @@ class ArisPlant:
         ``(x[12]) → (q[6n], reach[n], transmission[n], length[n])``: the 48 angles on the
         home branch and each linkage's singularity measures (see :func:`chain_inverse`).
     outputs : casadi.Function
-        ``(x, w, k, c, r_d, d_frame) → (q, reach, transmission, length, closure, energy,
-        kinetic, position_S, udot)``: closure is each chain's forward-kinematics residual
-        (ft or DCM element), energy kinetic + spring (ft·lbf), udot the twist rate.
+        ``(x, w, k, c, r_d, d_frame) → (q[6n], reach[n], transmission[n], length[n],
+        closure[n], energy, kinetic, position_S[3], udot[6], accel[3h], gap[n])``
+        (:data:`OUTPUT_NAMES`; by name: :meth:`named_outputs`): closure is each chain's
+        forward-kinematics residual (ft or DCM element), energy kinetic + spring (ft·lbf),
+        kinetic the kinetic energy alone (ft·lbf), position_S the mass centre in S (ft),
+        udot the twist rate (ft/s², rad/s²), accel the h accelerometer heads' absolute
+        acceleration (F axes, ft/s²), gap each coil's displacement from home along its
+        force line (ft).
     dynamics : casadi.Function
         ``(q[6n], u_s[6], w, k, c, r_d, d_frame) → (M[6×6], f[6])``: Kane's reduced equations.
     constraint_matrix : casadi.Function
@@ -248,10 +263,66 @@ class ArisPlant:
         return INPUT_NAMES(self.n_act)
 
     def default_parameters(self):
-        """(k, c, r_d, d_frame) from the model file and the reference's test point."""
+        """``(k, c, r_d, d_frame)`` from the model file and the reference's test point.
+
+        Returns
+        -------
+        k, c : ndarray (6n,)
+            Joint stiffness, lbf·ft/rad, and damping, lbf·ft·s/rad (the model file's).
+        r_d : ndarray (3,)
+            Direct force's point of application, F axes, ft (:data:`DIST_POINT`).
+        d_frame : float
+            0: direct force and torque in F axes; 1: in H axes.
+        """
         k = np.concatenate([lk.stiffness for lk in self.model.linkages])
         c = np.concatenate([lk.damping for lk in self.model.linkages])
-        return k, c, np.array([0.5, 0.5, 0.5]), 0.0
+        return k, c, np.array(DIST_POINT), 0.0
+
+    @property
+    def n_parameters(self) -> int:
+        """Length of the packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame]``."""
+        return 12 * self.n_act + 4
+
+    def parameters(self, stiffness=None, damping=None, dist_point=None,
+                   dist_frame: str = "flotor") -> np.ndarray:
+        """The packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame]`` (the one place
+        it is assembled; :meth:`split_parameters` takes it apart).
+
+        Parameters
+        ----------
+        stiffness, damping : float or array_like (6n,), optional
+            Joint stiffness, lbf·ft/rad, and damping, lbf·ft·s/rad; default the model's.
+        dist_point : array_like (3,), optional
+            Where the direct force acts, F axes, ft; default :data:`DIST_POINT`.
+        dist_frame : {"flotor", "stator"}
+            Axes of the direct force and torque: F (flotor) or H (stator-fixed home frame).
+
+        Returns
+        -------
+        ndarray (12n + 4,)
+        """
+        k, c, rd, _ = self.default_parameters()
+        if stiffness is not None:
+            k = np.broadcast_to(np.asarray(stiffness, float), k.shape).copy()
+        if damping is not None:
+            c = np.broadcast_to(np.asarray(damping, float), c.shape).copy()
+        if dist_point is not None:
+            rd = np.asarray(dist_point, float)
+        if dist_frame not in ("flotor", "stator"):
+            raise ValueError("dist_frame must be 'flotor' or 'stator'")
+        return np.concatenate([k, c, rd, [1.0 if dist_frame == "stator" else 0.0]])
+
+    def split_parameters(self, P) -> tuple:
+        """``(k, c, r_d, d_frame)`` of a packed parameter vector (numeric or symbolic), as
+        the plant's Functions take them: ``f(x, w, *plant.split_parameters(P))``."""
+        n = self.n_act
+        return P[:6 * n], P[6 * n:12 * n], P[12 * n:12 * n + 3], P[12 * n + 3]
+
+    def named_outputs(self, x, w, P) -> dict:
+        """The :attr:`outputs` Function's results by name (:data:`OUTPUT_NAMES`) for state
+        ``x``, inputs ``w`` and packed parameters ``P`` (numeric or symbolic)."""
+        args = dict(zip(("k", "c", "r_d", "d_frame"), self.split_parameters(P), strict=True))
+        return self.outputs.call({"x": x, "w": w, **args})
 
 
 def _flotor_twist_map(R_H: np.ndarray, R_F: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
@@ -395,9 +466,7 @@ def build_plant(model: Model) -> ArisPlant:
         "aris_outputs", [x] + params,
         [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
          accel, gap],
-        ["x", "w", "k", "c", "r_d", "d_frame"],
-        ["q", "reach", "transmission", "length", "closure", "energy", "kinetic",
-         "position_S", "udot", "accel", "gap"])
+        ["x", "w", "k", "c", "r_d", "d_frame"], list(OUTPUT_NAMES))
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
                      dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates,
                      kinetic_energy=kinetic_fun, kane=eq,

@@ -1,12 +1,12 @@
-"""On-disk cache of derived models: the CasADi Functions of a built plant.
+"""The on-disk cache folder, and entries of serialized CasADi Functions.
 
-A cache entry is keyed by everything the derivation depends on — the resolved model data
-(geometry, masses, umbilicals; *not* the joint stiffness or damping, which are run-time
-parameters of every Function), the toolbox version and the CasADi version — and holds one
-serialized file per Function plus a manifest with each file's SHA-256.  An entry whose
-manifest or any file does not match (corrupt, truncated, written by another version) is
-detected, removed and rebuilt, never used.  Entries are written whole: into a temporary
-folder that is renamed into place.
+An entry is a folder holding one serialized file per Function and a manifest with each
+file's SHA-256 and the entry's key (a string naming everything the Functions depend on).
+An entry whose manifest, key or any file does not match (corrupt, truncated, written by
+another version) is not used: :func:`load_functions` returns None and the caller rebuilds.
+Entries are written whole: into a temporary folder that is renamed into place
+(:func:`aris_ctrl.files.atomic_dir`).  Nothing here knows what the Functions are; the
+plant's cache (:mod:`aris_ctrl.mechanics.plant_cache`) is built on it.
 
 The cache folder is ``$ARIS_CTRL_CACHE`` or ``~/.cache/aris-ctrl``.
 """
@@ -16,110 +16,53 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
-from .. import __version__
-from ..mechanics.plant import ArisPlant, build_plant
-from ..model.data import Model
+from ..files import atomic_dir
 
-__all__ = ["cache_dir", "model_key", "load_or_build", "FUNCTIONS"]
-
-#: The plant Functions kept in a cache entry.
-FUNCTIONS = ("rhs", "inverse", "outputs", "dynamics", "constraint_matrix", "joint_rates",
-             "kinetic_energy")
+__all__ = ["cache_dir", "file_sha256", "load_functions", "store_functions"]
 
 
 def cache_dir() -> Path:
-    """The cache folder (created on demand)."""
+    """The cache folder: ``$ARIS_CTRL_CACHE`` or ``~/.cache/aris-ctrl`` (created on
+    demand by the writers)."""
     return Path(os.environ.get("ARIS_CTRL_CACHE", Path.home() / ".cache" / "aris-ctrl"))
 
 
-def model_key(model: Model) -> str:
-    """SHA-256 of what the derivation depends on."""
-    d = model.to_dict()
-    for a in d.get("actuators", []):  # run-time parameters, not part of the derivation
-        a.pop("stiffness", None)
-        a.pop("damping", None)
-    for k in ("file", "sha256", "variant", "variants", "description", "name"):
-        d.pop(k, None)
-    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__},
-                      sort_keys=True, default=str).encode()
-    return hashlib.sha256(blob).hexdigest()
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _load(entry: Path, model: Model) -> ArisPlant | None:
-    manifest = entry / "manifest.json"
+def load_functions(entry: Path, key: str, names) -> tuple[dict, dict] | None:
+    """The Functions ``names`` of the entry ``entry`` and its manifest, or None when the
+    entry is missing, has another key, another set of Functions, or a file whose SHA-256
+    does not match."""
     try:
-        meta = json.loads(manifest.read_text())
-        if meta.get("key") != model_key(model) or set(meta["files"]) != set(FUNCTIONS):
+        meta = json.loads((Path(entry) / "manifest.json").read_text())
+        if meta.get("key") != key or set(meta["files"]) != set(names):
             return None
         funcs = {}
-        for name in FUNCTIONS:
-            f = entry / f"{name}.casadi"
-            if _sha(f) != meta["files"][name]:
+        for name in names:
+            f = Path(entry) / f"{name}.casadi"
+            if file_sha256(f) != meta["files"][name]:
                 return None
             funcs[name] = ca.Function.load(str(f))
-        return ArisPlant(model=model, n_act=model.n_actuators, kane=None,
-                         home_position=np.array(meta["home_position"]),
-                         R_S_H=np.array(meta["R_S_H"]),
-                         info={**meta["info"], "cache": str(entry)}, **funcs)
+        return funcs, meta
     except (OSError, ValueError, KeyError, RuntimeError, TypeError):
         return None
 
 
-def _store(entry: Path, plant: ArisPlant, key: str) -> None:
-    entry.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=entry.parent, prefix=".tmp-"))
-    try:
+def store_functions(entry: Path, key: str, functions: dict, meta: dict) -> None:
+    """Write ``functions`` (name → casadi.Function) and a manifest (``meta`` plus the key
+    and the files' SHA-256) as the entry ``entry``, replacing it whole."""
+    with atomic_dir(entry) as tmp:
         files = {}
-        for name in FUNCTIONS:
+        for name, f in functions.items():
             path = tmp / f"{name}.casadi"
-            getattr(plant, name).save(str(path))
-            files[name] = _sha(path)
-        info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
-        (tmp / "manifest.json").write_text(json.dumps({
-            "key": key, "files": files, "toolbox": __version__, "casadi": ca.__version__,
-            "home_position": plant.home_position.tolist(), "R_S_H": plant.R_S_H.tolist(),
-            "info": info}, indent=1))
-        if entry.exists():
-            shutil.rmtree(entry, ignore_errors=True)
-        tmp.rename(entry)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
-def load_or_build(model: Model, directory=None, *, use_cache: bool = True) -> ArisPlant:
-    """The plant for ``model``: from the cache when a valid entry exists, else built (and
-    stored).  ``plant.info["cache"]`` says ``"hit"``, ``"rebuilt"`` (a bad entry was
-    replaced) or ``"miss"``.  A plant loaded from the cache has ``kane = None`` (the
-    symbolic equations are not kept)."""
-    if not use_cache:
-        return build_plant(model)
-    key = model_key(model)
-    entry = Path(directory or cache_dir()) / key[:32]
-    status = "miss"
-    if entry.exists():
-        plant = _load(entry, model)
-        if plant is not None:
-            plant.info["cache_status"] = "hit"
-            return plant
-        status = "rebuilt"
-        shutil.rmtree(entry, ignore_errors=True)
-    plant = build_plant(model)
-    try:
-        _store(entry, plant, key)
-    except OSError:  # a read-only cache is not an error: the plant is built either way
-        status = "not stored"
-    plant.info["cache_status"] = status
-    plant.info["cache"] = str(entry)
-    return plant
+            f.save(str(path))
+            files[name] = file_sha256(path)
+        (tmp / "manifest.json").write_text(json.dumps(
+            {**meta, "key": key, "files": files, "casadi": ca.__version__}, indent=1))

@@ -1,6 +1,4 @@
-"""Compiled C code for the plant and the controller.
-
-Two jobs:
+"""Compile a CasADi Function to C (a leaf: nothing here knows about ARIS).
 
 * :func:`compile_function` turns any ``casadi.Function`` into a compiled one: CasADi
   generates C (``casadi.CodeGenerator``), the system C compiler builds a shared library
@@ -10,14 +8,12 @@ Two jobs:
   its flags), so a model variant is compiled once per machine.  Without a C
   compiler — or when compiling fails, or ``ARIS_CTRL_COMPILE=0`` — the interpreted function
   is returned with a warning: results are the same, only slower.
-* :func:`export_controller_c` writes a discrete-time controller ``x⁺ = A x + B y,
-  u = C x + D y`` as a standalone C file (no CasADi, no allocation, no libm) for
-  hardware-in-the-loop use.
 
-For the simulator, :func:`guarded_rhs` fuses the plant's right-hand side and its
-full-extension guard into one function and compiles it; :func:`compiled_plant` is a
-drop-in copy of a plant with ``rhs`` and ``inverse`` compiled; :func:`compiled_linearization`
-compiles the linearization ``(x, w, p) → (A, B, C, D, ẋ)``.
+The plant's compiled copies are built on this in :mod:`aris_ctrl.analysis.compiled`
+(:func:`~aris_ctrl.analysis.compiled.guarded_rhs`,
+:func:`~aris_ctrl.analysis.compiled.compiled_plant`) and
+:func:`aris_ctrl.analysis.linearize.compiled_linearization`; the standalone C controller
+is :func:`aris_ctrl.io.controller_c.export_controller_c`.
 
 Derivatives of a compiled function
 ----------------------------------
@@ -46,19 +42,18 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
+
+from ..files import write_text_atomic
+from .cache import cache_dir
 
 __all__ = [
     "CompileWarning",
     "build_info",
     "cflags",
+    "compile_enabled",
     "compile_function",
-    "compiled_linearization",
-    "compiled_plant",
     "compiler",
     "default_cache_dir",
-    "export_controller_c",
-    "guarded_rhs",
     "library_path",
 ]
 
@@ -84,16 +79,22 @@ class CompileWarning(UserWarning):
 
 # --------------------------------------------------------------------------- environment
 def default_cache_dir() -> Path:
-    """Where compiled libraries live: ``codegen/`` in the model cache folder
-    (:func:`aris_ctrl.numerics.cache.cache_dir`: ``$ARIS_CTRL_CACHE`` or ``~/.cache/aris-ctrl``)."""
-    return Path(os.environ.get("ARIS_CTRL_CACHE", Path.home() / ".cache" / "aris-ctrl")
-                ).expanduser() / "codegen"
+    """Where compiled libraries live: ``codegen/`` in the cache folder
+    (:func:`aris_ctrl.numerics.cache.cache_dir`: ``$ARIS_CTRL_CACHE`` or
+    ``~/.cache/aris-ctrl``)."""
+    return cache_dir().expanduser() / "codegen"
+
+
+def compile_enabled() -> bool:
+    """False when ``$ARIS_CTRL_COMPILE`` switches compiled code off (0, no, false, off)."""
+    return os.environ.get("ARIS_CTRL_COMPILE", "1").strip().lower() not in (
+        "0", "no", "false", "off")
 
 
 def compiler() -> str | None:
     """The C compiler to use: ``$CC`` if set (and found), else ``cc``, ``gcc`` or ``clang``
     on the PATH; None when there is none (or ``ARIS_CTRL_COMPILE=0``)."""
-    if os.environ.get("ARIS_CTRL_COMPILE", "1").strip().lower() in ("0", "no", "false", "off"):
+    if not compile_enabled():
         return None
     cc = os.environ.get("CC")
     if cc:
@@ -244,7 +245,7 @@ def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
                 "with_jacobian": jac, "c_bytes": (Path(tmp) / src).stat().st_size,
                 "compile_s": seconds, "command": cmd[:1] + list(flags),
                 "casadi": ca.__version__}
-        _write_whole(lib.with_suffix(".json"), json.dumps(meta, indent=1))
+        write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
         os.replace(out, lib)  # whole or not at all: a reader never sees half a library
 
 
@@ -263,238 +264,3 @@ def build_info(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=None) -
     if meta is None or not meta.exists() or not lib.exists():
         return None
     return json.loads(meta.read_text())
-
-
-# --------------------------------------------------------------------------- the plant
-def _plant_cache(plant) -> dict:
-    return plant.info.setdefault("_codegen", {})
-
-
-def guarded_rhs(plant, cache_dir=None, *, compile: bool = True,
-                flags=None) -> ca.Function:
-    """The simulator's ODE right-hand side as one (compiled) function.
-
-    ``(x[12], w[n+12], p[12n+4], tau_floor) → ẋ[12]``: the plant's ``rhs`` with ``p`` packed
-    as ``[k (6n), c (6n), r_d (3), d_frame]`` (as ``aris_ctrl.analysis.linearize.OperatingPoint``),
-    frozen (ẋ = 0) when some linkage's transmission |cos Q2 cos Q3| is at or below
-    ``tau_floor`` — the guard that keeps an integrator from stepping through a singular
-    pose.  The right-hand side and the guard share one inverse-kinematics pass.
-
-    Built once per plant (kept in ``plant.info``); compiled with :func:`compile_function`
-    unless ``compile`` is false, falling back to the interpreted function (with a
-    :class:`CompileWarning`).
-    """
-    cache = _plant_cache(plant)
-    if "guarded_rhs_sx" not in cache:
-        n = plant.n_act
-        x = ca.SX.sym("x", 12)
-        w = ca.SX.sym("w", n + 12)
-        p = ca.SX.sym("p", 12 * n + 4)
-        floor = ca.SX.sym("tau_floor")
-        xdot = plant.rhs(x, w, p[:6 * n], p[6 * n:12 * n], p[12 * n:12 * n + 3],
-                         p[12 * n + 3])
-        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
-        out = ca.if_else(tau > floor, xdot, ca.SX.zeros(12))
-        cache["guarded_rhs_sx"] = ca.Function(
-            f"aris_sim_rhs_{n}", [x, w, p, floor], [out], ["x", "w", "p", "tau_floor"],
-            ["xdot"], {"cse": True})
-    f = cache["guarded_rhs_sx"]
-    if not compile:
-        return f
-    key = ("guarded_rhs", str(cache_dir), cflags(flags))
-    if key not in cache:
-        fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
-        if fc is f and compiler() is None:
-            return f  # no compiler (yet): ask again next time, it costs nothing
-        cache[key] = fc  # compiled, or a build that failed: not retried for this plant
-    return cache[key]
-
-
-def compiled_plant(plant, cache_dir=None, *, flags=None,
-                   functions=("rhs", "inverse", "outputs")):
-    """A copy of ``plant`` whose ``rhs``, ``inverse`` and ``outputs`` are compiled: a drop-in
-    for :func:`aris_ctrl.analysis.simulate.simulate`, the closed-loop validation and anything else
-    that calls them (inside CasADi graphs or from Python).
-
-    The copy is made once per plant (kept in ``plant.info``; calling this again returns the
-    same copy, so integrators cached in *its* ``info`` are reused) and has its own ``info``
-    (integrators built for the interpreted plant are not shared).  Without a C compiler the
-    plant itself is returned (with a :class:`CompileWarning`).
-
-    Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
-    for CVODES' Adams/functional iteration (which evaluates none) and for a Newton
-    iteration's Jacobian, not for an exact linearization (use
-    :func:`aris_ctrl.analysis.linearize.linearize` on the interpreted plant, or
-    :func:`compiled_linearization`).
-    """
-    import dataclasses
-
-    if plant.info.get("compiled"):
-        return plant
-    if os.environ.get("ARIS_CTRL_COMPILE", "1").strip().lower() in ("0", "no", "false", "off"):
-        return plant  # compiled code switched off on purpose: no warning
-    cache = _plant_cache(plant)
-    key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
-    if key in cache:
-        return cache[key]
-    new = {}
-    for name in functions:
-        f = getattr(plant, name)
-        fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
-        if fc is f:
-            if compiler() is None:
-                return plant  # no compiler: the interpreted plant, asked again next time
-            continue  # this one failed to build (warned): keep it interpreted
-        new[name] = fc
-    info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
-    info["compiled"] = tuple(new)
-    copy = dataclasses.replace(plant, **new, info=info)
-    cache[key] = copy
-    return copy
-
-
-def compiled_linearization(plant, all_angles: bool = False, cache_dir=None,
-                           flags=None) -> ca.Function:
-    """The linearization ``(x, w, p) → (A, B, C, D, ẋ)`` of
-    :mod:`aris_ctrl.analysis.linearize`, compiled (its own derivatives are not generated).
-
-    The eight-linkage Jacobian is large (~0.5 M instructions): the first compile takes
-    minutes; the library is then reused from the cache."""
-    from ..analysis.linearize import _jacobian_function
-
-    cache = _plant_cache(plant)
-    key = ("linearization", bool(all_angles), str(cache_dir), cflags(flags))
-    if key not in cache:
-        cache[key] = compile_function(_jacobian_function(plant, all_angles), cache_dir,
-                                      jacobian=False, flags=flags)
-    return cache[key]
-
-
-# --------------------------------------------------------------------------- controller
-_C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_C_KEYWORDS = {"auto", "break", "case", "char", "const", "continue", "default", "do",
-               "double", "else", "enum", "extern", "float", "for", "goto", "if", "inline",
-               "int", "long", "register", "restrict", "return", "short", "signed", "sizeof",
-               "static", "struct", "switch", "typedef", "union", "unsigned", "void",
-               "volatile", "while"}
-
-
-def _c_array(name: str, M: np.ndarray) -> str:
-    if M.size == 0:
-        return f"/* {name}: empty */\n"
-    rows = []
-    for r in M:
-        rows.append("    {" + ", ".join(repr(float(v)) for v in r) + "}")
-    return (f"static const double {name}[{M.shape[0]}][{M.shape[1]}] = {{\n"
-            + ",\n".join(rows) + "\n};\n")
-
-
-def export_controller_c(Ad, Bd, Cd, Dd, path, name: str = "aris_controller", *,
-                        dt: float | None = None, header: bool = True) -> Path:
-    """Write a discrete-time controller as a standalone C file.
-
-    The controller is ``x[k+1] = Ad x[k] + Bd y[k]``, ``u[k] = Cd x[k] + Dd y[k]`` (y: the
-    measurements it reads, u: the commands it writes).  The file defines::
-
-        void NAME_step(const double *y, double *u);   /* one sample: u from y, then x⁺ */
-        void NAME_reset(void);                        /* x = 0 */
-        void NAME_set_state(const double *x);
-        void NAME_get_state(double *x);
-        void NAME_step_r(NAME_state *s, const double *y, double *u);  /* re-entrant */
-
-    with the state in a static ``NAME_state`` struct (``double x[NAME_NX]``), the matrices
-    as ``static const double`` arrays printed to 17 significant digits (exact round trip)
-    and sizes as ``NAME_NX``, ``NAME_NY``, ``NAME_NU``.  It needs only a C89 compiler: no
-    allocation, no library calls.
-
-    Parameters
-    ----------
-    Ad, Bd, Cd, Dd : array_like
-        (nx × nx), (nx × ny), (nu × nx), (nu × ny); nx may be 0 (a static gain).
-    path : path
-        The ``.c`` file to write (written whole: a temporary file, then renamed).
-    name : str
-        C identifier prefix.
-    dt : float, optional
-        Sample time, s (recorded as ``NAME_DT``).
-    header : bool
-        Also write ``NAME.h`` (the declarations) beside ``path``.
-
-    Returns
-    -------
-    pathlib.Path
-        The C file.
-    """
-    if not _C_IDENT.match(name) or name in _C_KEYWORDS:
-        raise ValueError(f"{name!r} is not a valid C identifier")
-    Dd = np.atleast_2d(np.asarray(Dd, dtype=float))
-    nu, ny = Dd.shape
-    Ad = np.asarray(Ad, dtype=float)
-    Ad = np.zeros((0, 0)) if Ad.size == 0 else np.atleast_2d(Ad)
-    nx = Ad.shape[0]
-    Bd = np.asarray(Bd, dtype=float).reshape(nx, ny)
-    Cd = np.asarray(Cd, dtype=float).reshape(nu, nx)
-    if Ad.shape != (nx, nx):
-        raise ValueError(f"Ad must be square, got {Ad.shape}")
-    for label, M in (("Ad", Ad), ("Bd", Bd), ("Cd", Cd), ("Dd", Dd)):
-        if not np.all(np.isfinite(M)):
-            raise ValueError(f"{label} has non-finite entries")
-    if nu == 0 or ny == 0:
-        raise ValueError("the controller needs at least one input and one output")
-    path = Path(path)
-    N = name
-    U = name.upper()
-    decl = (f"#define {U}_NX {nx}\n#define {U}_NY {ny}\n#define {U}_NU {nu}\n"
-            + (f"#define {U}_DT {float(dt)!r}\n" if dt is not None else "")
-            + f"typedef struct {{ double x[{max(nx, 1)}]; }} {N}_state;\n"
-            f"void {N}_step(const double *y, double *u);\n"
-            f"void {N}_step_r({N}_state *s, const double *y, double *u);\n"
-            f"void {N}_reset(void);\n"
-            f"void {N}_set_state(const double *x);\n"
-            f"void {N}_get_state(double *x);\n")
-    body = [f"/* {N}: discrete-time controller generated by aris_ctrl.numerics.codegen."
-            f"export_controller_c\n *   x[k+1] = A x[k] + B y[k],  u[k] = C x[k] + D y[k]\n"
-            f" * nx = {nx} states, ny = {ny} measurements (y), nu = {nu} commands (u)"
-            + (f", sample time {float(dt)!r} s" if dt is not None else "") + ".\n */\n",
-            decl, "\n",
-            _c_array(f"{N}_A", Ad), _c_array(f"{N}_B", Bd), _c_array(f"{N}_C", Cd),
-            _c_array(f"{N}_D", Dd), "\n",
-            f"static {N}_state {N}_mem;\n\n",
-            f"void {N}_step_r({N}_state *s, const double *y, double *u)\n{{\n",
-            "    int i, j;\n    double acc;\n"]
-    if nx:
-        body.append(f"    double xn[{nx}];\n")
-    body.append(f"    for (i = 0; i < {nu}; ++i) {{\n        acc = 0.0;\n")
-    if nx:
-        body.append(f"        for (j = 0; j < {nx}; ++j) acc += {N}_C[i][j] * s->x[j];\n")
-    body.append(f"        for (j = 0; j < {ny}; ++j) acc += {N}_D[i][j] * y[j];\n"
-                f"        u[i] = acc;\n    }}\n")
-    if nx:
-        body.append(f"    for (i = 0; i < {nx}; ++i) {{\n        acc = 0.0;\n"
-                    f"        for (j = 0; j < {nx}; ++j) acc += {N}_A[i][j] * s->x[j];\n"
-                    f"        for (j = 0; j < {ny}; ++j) acc += {N}_B[i][j] * y[j];\n"
-                    f"        xn[i] = acc;\n    }}\n"
-                    f"    for (i = 0; i < {nx}; ++i) s->x[i] = xn[i];\n")
-    else:
-        body.append("    (void)s;\n")
-    body.append("}\n\n")
-    body.append(f"void {N}_step(const double *y, double *u) {{ {N}_step_r(&{N}_mem, y, u); }}\n"
-                f"void {N}_reset(void)\n{{\n    int i;\n"
-                f"    for (i = 0; i < {max(nx, 1)}; ++i) {N}_mem.x[i] = 0.0;\n}}\n"
-                f"void {N}_set_state(const double *x)\n{{\n    int i;\n"
-                f"    for (i = 0; i < {nx}; ++i) {N}_mem.x[i] = x[i];\n}}\n"
-                f"void {N}_get_state(double *x)\n{{\n    int i;\n"
-                f"    for (i = 0; i < {nx}; ++i) x[i] = {N}_mem.x[i];\n}}\n")
-    _write_whole(path, "".join(body))
-    if header:
-        guard = f"{U}_H"
-        _write_whole(path.with_name(f"{N}.h"),
-                     f"/* {N}: declarations (aris_ctrl.numerics.codegen.export_controller_c) */\n"
-                     f"#ifndef {guard}\n#define {guard}\n{decl}#endif\n")
-    return path
-
-
-def _write_whole(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)

@@ -1,0 +1,104 @@
+"""The plant's Functions compiled to C, for the simulator and the closed-loop validation.
+
+:func:`guarded_rhs` fuses the plant's right-hand side and its full-extension guard into one
+function and compiles it; :func:`compiled_plant` is a drop-in copy of a plant with ``rhs``,
+``inverse`` and ``outputs`` compiled.  Both build on :mod:`aris_ctrl.numerics.codegen`
+(compiled once per machine, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+
+from ..mechanics.plant import ArisPlant
+from ..numerics.codegen import cflags, compile_enabled, compile_function, compiler
+
+__all__ = ["guarded_rhs", "compiled_plant"]
+
+
+def _plant_cache(plant: ArisPlant) -> dict:
+    return plant.info.setdefault("_codegen", {})
+
+
+def guarded_rhs(plant: ArisPlant, cache_dir=None, *, compile: bool = True,
+                flags=None) -> ca.Function:
+    """The simulator's ODE right-hand side as one (compiled) function.
+
+    ``(x[12], w[n+12], p[12n+4], tau_floor) → ẋ[12]``: the plant's ``rhs`` with ``p`` packed
+    as ``[k (6n), c (6n), r_d (3), d_frame]``
+    (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`),
+    frozen (ẋ = 0) when some linkage's transmission |cos Q2 cos Q3| is at or below
+    ``tau_floor`` — the guard that keeps an integrator from stepping through a singular
+    pose.  The right-hand side and the guard share one inverse-kinematics pass.
+
+    Built once per plant (kept in ``plant.info``); compiled with
+    :func:`~aris_ctrl.numerics.codegen.compile_function` unless ``compile`` is false, falling
+    back to the interpreted function (with a
+    :class:`~aris_ctrl.numerics.codegen.CompileWarning`).
+    """
+    cache = _plant_cache(plant)
+    if "guarded_rhs_sx" not in cache:
+        n = plant.n_act
+        x = ca.SX.sym("x", 12)
+        w = ca.SX.sym("w", n + 12)
+        p = ca.SX.sym("p", plant.n_parameters)
+        floor = ca.SX.sym("tau_floor")
+        xdot = plant.rhs(x, w, *plant.split_parameters(p))
+        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+        out = ca.if_else(tau > floor, xdot, ca.SX.zeros(12))
+        cache["guarded_rhs_sx"] = ca.Function(
+            f"aris_sim_rhs_{n}", [x, w, p, floor], [out], ["x", "w", "p", "tau_floor"],
+            ["xdot"], {"cse": True})
+    f = cache["guarded_rhs_sx"]
+    if not compile:
+        return f
+    key = ("guarded_rhs", str(cache_dir), cflags(flags))
+    if key not in cache:
+        fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
+        if fc is f and compiler() is None:
+            return f  # no compiler (yet): ask again next time, it costs nothing
+        cache[key] = fc  # compiled, or a build that failed: not retried for this plant
+    return cache[key]
+
+
+def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
+                   functions=("rhs", "inverse", "outputs")):
+    """A copy of ``plant`` whose ``rhs``, ``inverse`` and ``outputs`` are compiled: a drop-in
+    for :func:`aris_ctrl.analysis.simulate.simulate`, the closed-loop validation and anything else
+    that calls them (inside CasADi graphs or from Python).
+
+    The copy is made once per plant (kept in ``plant.info``; calling this again returns the
+    same copy, so integrators cached in *its* ``info`` are reused) and has its own ``info``
+    (integrators built for the interpreted plant are not shared).  Without a C compiler the
+    plant itself is returned (with a :class:`~aris_ctrl.numerics.codegen.CompileWarning`).
+
+    Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
+    for CVODES' Adams/functional iteration (which evaluates none) and for a Newton
+    iteration's Jacobian, not for an exact linearization (use
+    :func:`aris_ctrl.analysis.linearize.linearize` on the interpreted plant, or
+    :func:`~aris_ctrl.analysis.linearize.compiled_linearization`).
+    """
+    if plant.info.get("compiled"):
+        return plant
+    if not compile_enabled():
+        return plant  # compiled code switched off on purpose: no warning
+    cache = _plant_cache(plant)
+    key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
+    if key in cache:
+        return cache[key]
+    new = {}
+    for name in functions:
+        f = getattr(plant, name)
+        fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
+        if fc is f:
+            if compiler() is None:
+                return plant  # no compiler: the interpreted plant, asked again next time
+            continue  # this one failed to build (warned): keep it interpreted
+        new[name] = fc
+    info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
+    info["compiled"] = tuple(new)
+    copy = replace(plant, **new, info=info)
+    cache[key] = copy
+    return copy

@@ -1,0 +1,90 @@
+"""On-disk cache of built plants: the CasADi Functions of an :class:`ArisPlant`.
+
+A cache entry is keyed by everything the derivation depends on — the resolved model data
+(geometry, masses, umbilicals; *not* the joint stiffness or damping, which are run-time
+parameters of every Function), the toolbox version and the CasADi version — and holds one
+serialized file per Function (:mod:`aris_ctrl.numerics.cache`).  A bad entry is detected,
+removed and rebuilt, never used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from ..model.data import Model
+from ..numerics.cache import cache_dir, load_functions, store_functions
+from .plant import ArisPlant, build_plant
+
+__all__ = ["cache_dir", "model_key", "load_or_build", "FUNCTIONS"]
+
+#: The plant Functions kept in a cache entry.
+FUNCTIONS = ("rhs", "inverse", "outputs", "dynamics", "constraint_matrix", "joint_rates",
+             "kinetic_energy")
+
+
+def model_key(model: Model) -> str:
+    """SHA-256 of what the derivation depends on."""
+    d = model.to_dict()
+    for a in d.get("actuators", []):  # run-time parameters, not part of the derivation
+        a.pop("stiffness", None)
+        a.pop("damping", None)
+    for k in ("file", "sha256", "variant", "variants", "description", "name"):
+        d.pop(k, None)
+    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__},
+                      sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+def _load(entry: Path, model: Model) -> ArisPlant | None:
+    found = load_functions(entry, model_key(model), FUNCTIONS)
+    if found is None:
+        return None
+    funcs, meta = found
+    try:
+        return ArisPlant(model=model, n_act=model.n_actuators, kane=None,
+                         home_position=np.array(meta["home_position"]),
+                         R_S_H=np.array(meta["R_S_H"]),
+                         info={**meta["info"], "cache": str(entry)}, **funcs)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _store(entry: Path, plant: ArisPlant, key: str) -> None:
+    info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
+    store_functions(entry, key, {name: getattr(plant, name) for name in FUNCTIONS},
+                    {"toolbox": __version__, "home_position": plant.home_position.tolist(),
+                     "R_S_H": plant.R_S_H.tolist(), "info": info})
+
+
+def load_or_build(model: Model, directory=None, *, use_cache: bool = True) -> ArisPlant:
+    """The plant for ``model``: from the cache when a valid entry exists, else built (and
+    stored).  ``plant.info["cache_status"]`` says ``"hit"``, ``"rebuilt"`` (a bad entry was
+    replaced), ``"miss"`` or ``"not stored"`` (a read-only cache).  A plant loaded from the
+    cache has ``kane = None`` (the symbolic equations are not kept)."""
+    if not use_cache:
+        return build_plant(model)
+    key = model_key(model)
+    entry = Path(directory or cache_dir()) / key[:32]
+    status = "miss"
+    if entry.exists():
+        plant = _load(entry, model)
+        if plant is not None:
+            plant.info["cache_status"] = "hit"
+            return plant
+        status = "rebuilt"
+        shutil.rmtree(entry, ignore_errors=True)
+    plant = build_plant(model)
+    try:
+        _store(entry, plant, key)
+    except OSError:  # a read-only cache is not an error: the plant is built either way
+        status = "not stored"
+    plant.info["cache_status"] = status
+    plant.info["cache"] = str(entry)
+    return plant
