@@ -271,7 +271,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     import casadi as ca
 
     from aris_ctrl.analysis import compiled
-    from aris_ctrl.analysis.simulate import _DEFAULT_OPTS
+    from aris_ctrl.analysis.simulate import INTEGRATOR_OPTIONS
 
     n = plant.n_act
     k, c, rd, df = plant.default_parameters()
@@ -285,7 +285,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
             continue
         x = ca.MX.sym("x", 12)
         F = ca.integrator(f"stats_{mode}", "cvodes", {"x": x, "ode": g(x, w, p, 0.025)},
-                          0.0, [float(t) for t in np.arange(1, 439) * 0.01], _DEFAULT_OPTS)
+                          0.0, [float(t) for t in np.arange(1, 439) * 0.01], INTEGRATOR_OPTIONS)
         F(x0=np.zeros(12))
         med, _ = _median_time(lambda F=F: F(x0=np.zeros(12)), 3)
         st = F.stats()
@@ -412,9 +412,11 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
     JSON stages: ``ready`` (set-up, synthesis, the compile step timed on its own),
     ``closed_loop`` (``repeat`` runs), ``bound`` (what one sample costs)."""
     from aris_ctrl.analysis.compiled import compiled_plant
+    from aris_ctrl.conventions import TRANSMISSION_LIMIT
     from aris_ctrl.design import synthesis as syn
-    from aris_ctrl.design.validate import TRANSMISSION_LIMIT, simulate_closed_loop
-    from aris_ctrl.io.gains import method_options
+    from aris_ctrl.design.loop import discretize
+    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.validate import simulate_closed_loop
     from aris_ctrl.numerics import codegen
 
     d = _design_setup()
@@ -422,7 +424,7 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
     t0 = time.perf_counter()
     res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
     Kc = dp.to_physical(res.controller, name="Kc")
-    Kd = syn.discretize(Kc, spec.sample_time, spec.discretization)
+    Kd = discretize(Kc, spec.sample_time, spec.discretization)
     synthesis_s = time.perf_counter() - t0
     compiled = mode == "compiled"
     compile_s, compiled_functions = None, []
@@ -451,8 +453,8 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
         t0 = time.perf_counter()
         inp = _broadband_inputs(spec, dp, Kd, duration)
         t1 = time.perf_counter()
-        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=d["k"],
-                                   c=d["c"], noise=inp["noise"], compiled=compiled)
+        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], stiffness=d["k"],
+                                   damping=d["c"], noise=inp["noise"], compiled=compiled)
         runs.append(time.perf_counter() - t0)
         inputs.append(t1 - t0)
     wall = statistics.median(runs)
@@ -477,21 +479,21 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
 def _sample_cost(plant, dp, Kd, inp, run, k, c, compiled: bool, n: int,
                  rounds: int = 5) -> dict:
     """What one sample of the sampled loop costs: the zero-order-hold step that
-    ``simulate_closed_loop`` builds (``validate._Loop.zoh_step``), mapped over ``n``
+    ``simulate_closed_loop`` builds (``validate.NonlinearLoop.zoh_step``), mapped over ``n``
     samples, against the plant functions it calls — counted in the step's own algorithm —
     each timed alone on ``calls × n`` points of the run (one ``Function.map``, no Python in
-    between), and the outputs' collection afterwards (``_Loop.collect``); medians of
+    between), and the outputs' collection afterwards (``NonlinearLoop.collect``); medians of
     ``rounds`` interleaved rounds."""
     from collections import Counter
 
     import casadi as ca
 
-    from aris_ctrl.design.validate import _Loop, _stator_fun
+    from aris_ctrl.design.validate import NonlinearLoop, stator_function
 
     t_all, Z = inp["t"], run.z
     t0 = time.perf_counter()
-    L = _Loop(plant, dp, Kd, k, c, compiled=compiled)
-    a_fun = _stator_fun(inp["S"], t_all)
+    L = NonlinearLoop(plant, dp, Kd, k, c, compiled=compiled)
+    a_fun = stator_function(inp["S"], t_all)
     ny = len(dp.measurement_names)
     z, t, nz = ca.MX.sym("z", L.N), ca.MX.sym("t"), ca.MX.sym("noise", ny)
     step = ca.Function("zoh_step", [z, t, nz], [L.zoh_step(z, t, a_fun, nz)])
@@ -916,7 +918,8 @@ def report(R: dict) -> str:
                             f"{fmt_t(coll)} | {fmt_t(other_s) if other_s > 0 else '≈ 0'} |")
         if rows:
             L += ["", "**What one sample costs.**  The zero-order-hold step "
-                  "`simulate_closed_loop` builds (`validate._Loop.zoh_step`), mapped over the "
+                  "`simulate_closed_loop` builds (`validate.NonlinearLoop.zoh_step`), mapped "
+                  "over the "
                   "run's first N samples by the same `mapaccum`, against the functions it "
                   "calls — counted in the step's own algorithm — each timed alone on "
                   "(calls × N) points of the run through one `Function.map` (no Python in "

@@ -116,7 +116,8 @@ def fig2_singular_times(Gs):
     import casadi as ca
 
     from aris_ctrl.analysis.simulate import Signal, simulate_truth
-    from aris_ctrl.mechanics.plant import _home_branch, _pose_kinematics, build_truth, chain_inverse
+    from aris_ctrl.mechanics.linkage import chain_inverse, home_branch, pose_kinematics
+    from aris_ctrl.mechanics.plant import build_truth
     from aris_ctrl.model.data import load_model
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -129,10 +130,10 @@ def fig2_singular_times(Gs):
     res = simulate_truth(build_truth(model), t, {"fd_x": Signal.constant(1.0)})
     p0, R_H = model.home_pose()
     x = ca.SX.sym("x", 12)
-    p, R, _ = _pose_kinematics(x, R_H, p0)
+    p, R, _ = pose_kinematics(x, R_H, p0)
     times, extended = [], []
     for lk in model.linkages:
-        _, _, tau, span = chain_inverse(lk, p, R, _home_branch(lk, p0, R_H))
+        _, _, tau, span = chain_inverse(lk, p, R, home_branch(lk, p0, R_H))
         tau, span = (np.array(v).ravel()
                      for v in ca.Function("f", [x], [tau, span]).map(len(t))(res.x.T))
         hit = np.flatnonzero(np.abs(tau) < 0.05)

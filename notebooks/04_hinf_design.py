@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 from aris_ctrl.design.spec import designs_dir
-from aris_ctrl.io.gains import run_design
+from aris_ctrl.design.job import run_design
 from aris_ctrl.report.report import plot_transmissibility
 
 out = Path(tempfile.mkdtemp())

@@ -33,10 +33,10 @@ import numpy as np
 
 from aris_ctrl.mechanics.plant_cache import load_or_build
 from aris_ctrl.design.spec import design_model, designs_dir, load_design
-from aris_ctrl.io.gains import run_design
+from aris_ctrl.design.job import run_design
 from aris_ctrl.design.requirements import check_requirement, iss_like_stator_acceleration, plot_requirement
+from aris_ctrl.conventions import AXES
 from aris_ctrl.design.validate import (
-    AXES,
     DwellRunner,
     dwell_amplitude,
     inertial_start,
@@ -64,7 +64,7 @@ print(f"controller: {Kc.nstates} states, sampled at {1 / Kd.dt:g} Hz")
 # `tests/test_validate.py`.)
 
 # %%
-rob = pose_robustness(plant, dp, Kc, k=k, c=c, translation=0.02, rotation=0.01)
+rob = pose_robustness(plant, dp, Kc, stiffness=k, damping=c, translation=0.02, rotation=0.01)
 for axis, offset, re in rob["per_pose"]:
     print(f"{axis:>5} {offset:+.3f}: max Re λ = {re:+.4f} 1/s")
 assert rob["max_real_part"] < 0
@@ -76,7 +76,7 @@ assert rob["max_real_part"] < 0
 # starts in the linear loop's periodic steady state and is measured over its last period.
 
 # %%
-runner = DwellRunner(plant, dp, Kc, k=k, c=c)
+runner = DwellRunner(plant, dp, Kc, stiffness=k, damping=c)
 freqs = [0.01, 0.1, 1.0, 10.0]
 meas = np.zeros((len(freqs), 6))
 for i, f in enumerate(freqs):
@@ -112,7 +112,7 @@ t = np.arange(int(8.0 / h) + 1) * h  # 8 s here; the main job runs 60 s
 S = iss_like_stator_acceleration(t, factor=spec.validation.spectrum_factor, seed=1)
 z0 = np.zeros(12 + Kd.nstates + dp.n_act)
 z0[:12] = inertial_start(t, S)
-run = simulate_closed_loop(plant, dp, Kd, t, S, z0, k=k, c=c,
+run = simulate_closed_loop(plant, dp, Kd, t, S, z0, stiffness=k, damping=c,
                            noise=measurement_noise(dp, len(t) - 1, h))
 m = run.margins(spec.rattle_space, spec.force_limit)
 print(f"largest gap {m['max_gap_ft']:.4f} ft of {spec.rattle_space} ft; largest coil force "

@@ -60,7 +60,7 @@ def test_home(kin):
 def test_euler_extraction_inverts_euler123():
     import casadi as ca
 
-    from aris_ctrl.mechanics.plant import euler123
+    from aris_ctrl.mechanics.linkage import euler123
 
     th = np.array([0.3, -0.7, 1.1])
     assert np.abs(dcm_to_euler123(np.array(ca.evalf(euler123(ca.DM(th))))) - th).max() < 1e-14

@@ -215,10 +215,10 @@ def test_every_chain_gives_the_same_home_pose():
     p0, R0 = m.home_pose()
     assert np.linalg.norm(p0) < 1e-9  # S's origin is the flotor mass centre at home
     assert np.allclose(R0 @ R0.T, np.eye(3), atol=1e-12)
-    from aris_ctrl.model.data import _home_through
+    from aris_ctrl.model.data import home_through
 
     for lk in m.linkages:
-        p, R = _home_through(lk)
+        p, R = home_through(lk)
         assert np.linalg.norm(p - p0) < 1e-9 and np.abs(R - R0).max() < 1e-9
         assert lk.upper_stinger[0] == 0 and lk.upper_stinger[2] == 0
 

@@ -36,7 +36,7 @@ def test_constraints_give_every_chain_the_flotor_twist(nominal_plant):
     """u_r = A_rs u_s: the cross-flexure velocity of every linkage, computed through its own
     chain with the dependent joint rates, equals the flotor's rigid-body velocity there."""
     q = ca.SX.sym("q", 48)
-    from aris_ctrl.mechanics.plant import chain_kinematics, euler123
+    from aris_ctrl.mechanics.linkage import chain_kinematics, euler123
 
     x = initial_state(r=(0.03, -0.02, 0.04), theta=(0.02, -0.03, 0.01))
     qx = np.array(nominal_plant.inverse(x)[0]).ravel()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aris_ctrl.design.plant import MICRO_G
+from aris_ctrl.conventions import MICRO_G
 from aris_ctrl.design.requirements import (
     band_rms,
     check_requirement,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from aris_ctrl.design import synthesis as syn
+from aris_ctrl.design.loop import hinf_norm
 from aris_ctrl.design.plant import (
     ActuatorData,
     DesignPlant,
@@ -85,7 +86,7 @@ def test_riccati_hinf_reports_achieved_norm(hinf_plant):
     r = syn.hinf(hinf_plant, suboptimality=1.05)
     assert r.solver["max_closed_loop_real_part"] < 0
     CL = hinf_plant.P.lft(r.controller)
-    assert r.hinf == pytest.approx(syn.hinf_norm(CL), rel=1e-9)
+    assert r.hinf == pytest.approx(hinf_norm(CL), rel=1e-9)
     w = np.logspace(-4, 4, 1500)
     H = CL.frequency_response(w).frdata
     sweep = max(np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w)))

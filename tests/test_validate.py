@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from aris_ctrl.design import synthesis as syn
+from aris_ctrl.design.loop import closed_loop_matrices, discretize
+from aris_ctrl.design.methods import method_options
 from aris_ctrl.design.spec import design_plant, designs_dir, load_design
-from aris_ctrl.design.validate import closed_loop_matrices, simulate_closed_loop, sine_dwell
-from aris_ctrl.io.gains import GainFileExistsError, method_options, read_gain_file, write_gain_files
+from aris_ctrl.design.validate import simulate_closed_loop, sine_dwell
+from aris_ctrl.io.gains import GainFileExistsError, read_gain_file, write_gain_files
 
 K_LOW = 0.001
 
@@ -24,7 +26,7 @@ def design(nominal_plant, nominal_model):
     dp = design_plant(spec, G, nominal_model)
     res = syn.hinf(dp, **method_options("hinf", spec.synthesis))
     Kc = dp.to_physical(res.controller)
-    Kd = syn.discretize(Kc, spec.sample_time)
+    Kd = discretize(Kc, spec.sample_time)
     return spec, dp, Kc, Kd
 
 
@@ -44,7 +46,7 @@ def test_linear_loop_matches_design_plant(design):
 def test_rest_stays_at_rest(nominal_plant, design):
     _, dp, Kc, _ = design
     t = np.linspace(0, 1.0, 11)
-    run = simulate_closed_loop(nominal_plant, dp, Kc, t, np.zeros((11, 6)), k=K_LOW)
+    run = simulate_closed_loop(nominal_plant, dp, Kc, t, np.zeros((11, 6)), stiffness=K_LOW)
     assert np.abs(run.z).max() < 1e-12 and run.min_transmission > 0.9
 
 
@@ -54,7 +56,7 @@ def test_nonlinear_dwell_matches_linear_at_1hz(nominal_plant, design, axis):
     within 0.5 dB when the dwell's relative motion is small (0.5 mft; at −70 dB in roll, the
     plant's quadratic terms at 5 mft already move the measurement by several dB)."""
     _, dp, Kc, _ = design
-    T, run = sine_dwell(nominal_plant, dp, Kc, 1.0, axis, periods=2.0, k=K_LOW,
+    T, run = sine_dwell(nominal_plant, dp, Kc, 1.0, axis, periods=2.0, stiffness=K_LOW,
                         amplitude_ft=5e-4)
     lin = dp.transmissibility(Kc, [1.0])[0, axis]
     assert abs(20 * np.log10(abs(T)) - 20 * np.log10(lin)) < 0.5
@@ -66,7 +68,7 @@ def test_sampled_loop_runs_without_python_per_step(nominal_plant, design):
     """Zero-order-hold loop (one mapaccum over the samples), 10 Hz dwell on x: isolates
     like the linear sampled prediction (within 3 dB)."""
     _, dp, Kc, Kd = design
-    T, run = sine_dwell(nominal_plant, dp, Kd, 10.0, 0, periods=4.0, k=K_LOW, Kc=Kc)
+    T, run = sine_dwell(nominal_plant, dp, Kd, 10.0, 0, periods=4.0, stiffness=K_LOW, Kc=Kc)
     assert run.sampled and len(run.t) == 401
     lin = 20 * np.log10(dp.transmissibility(Kd, [10.0])[0, 0])
     assert abs(20 * np.log10(abs(T)) - lin) < 3.0
@@ -96,7 +98,7 @@ def test_gain_files(design, tmp_path):
 
 def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     """The whole job without the (long) nonlinear validation; no silent overwrite."""
-    from aris_ctrl.io.gains import run_design
+    from aris_ctrl.design.job import run_design
 
     rep = run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
                      plant=nominal_plant)
@@ -121,7 +123,7 @@ def test_dwell_runner_one_loop_many_dwells(nominal_plant, design):
     from aris_ctrl.design.validate import DwellRunner, dwell_amplitude
 
     _, dp, Kc, _ = design
-    runner = DwellRunner(nominal_plant, dp, Kc, k=K_LOW)
+    runner = DwellRunner(nominal_plant, dp, Kc, stiffness=K_LOW)
     for f, axis in ((0.1, 0), (0.1, 4), (0.01, 2)):
         T, run = runner(f, axis, dwell_amplitude(f, axis, 0.005))
         lin = 20 * np.log10(dp.transmissibility(Kc, [f])[0, axis])
@@ -155,14 +157,14 @@ def test_pose_robustness_tells_a_robust_design_from_a_fragile_one(nominal_plant,
     from aris_ctrl.design.validate import pose_robustness
 
     spec, dp, Kc, _ = design
-    rob = pose_robustness(nominal_plant, dp, Kc, k=K_LOW, translation=0.02, rotation=0.01)
+    rob = pose_robustness(nominal_plant, dp, Kc, stiffness=K_LOW, translation=0.02, rotation=0.01)
     assert rob["home"] < 0 and rob["max_real_part"] < 0 and len(rob["per_pose"]) == 12
     w = dataclasses.replace(spec.weights, input_uncertainty=(0.0, 0.0))
     G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
     dp0 = build_design_plant(G, nominal_model, spec.actuators, spec.sensors,
                              spec.disturbance, w, delay=spec.sample_time)
     K0 = dp0.to_physical(syn.hinf(dp0, **method_options("hinf", spec.synthesis)).controller)
-    rob0 = pose_robustness(nominal_plant, dp0, K0, k=K_LOW, translation=0.02, rotation=0.01)
+    rob0 = pose_robustness(nominal_plant, dp0, K0, stiffness=K_LOW, translation=0.02, rotation=0.01)
     assert rob0["home"] < 0 < rob0["max_real_part"]
 
 
@@ -180,7 +182,7 @@ def test_validate_design_end_to_end(nominal_plant, design):
     v = dataclasses.replace(spec.validation, frequencies_hz=(0.1, 10.0), duration_s=5.0)
     sp = dataclasses.replace(spec, validation=v)
     labels = []
-    res = validate_design(nominal_plant, dp, Kc, Kd, sp, k=K_LOW, axes=(0, 3),
+    res = validate_design(nominal_plant, dp, Kc, Kd, sp, stiffness=K_LOW, axes=(0, 3),
                           progress=labels.append)
     assert labels[0].startswith("robustness") and labels[-1] == "broadband"
     Tn, Ts = res.transmissibility_db["continuous"], res.transmissibility_db["sampled"]

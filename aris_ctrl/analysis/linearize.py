@@ -46,14 +46,15 @@ import casadi as ca
 import control as ct
 import numpy as np
 
+from ..conventions import STATE_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, SingularConfigurationError
-from ..mechanics.plant import STATE_NAMES, ArisPlant
+from ..mechanics.plant import ArisPlant
 from ..numerics.codegen import cflags, compile_function
 
 __all__ = ["OperatingPoint", "linearize", "output_names", "plant_functions",
            "operating_point", "find_equilibrium", "joint_coordinate_transform",
            "joint_state_names", "signal_units", "linear_matrices", "check_configuration",
-           "COORDINATES", "TRANSMISSION_LIMIT", "Mode", "modal_analysis", "mac",
+           "COORDINATES", "Mode", "modal_analysis", "mac",
            "pair_modes"]
 
 #: State sets :func:`linearize` offers.
@@ -208,11 +209,6 @@ def linear_matrices(plant: ArisPlant, op: OperatingPoint, all_angles: bool = Fal
     """``(A, B, C, D, ẋ)`` at ``op`` (pose coordinates), as numpy arrays; no checks."""
     J = linearization_function(plant, all_angles)
     return tuple(np.array(v) for v in J(op.x, op.w, op.params))
-
-
-#: Smallest transmission ``cos Q2 cos Q3`` accepted at an operating point (as the
-#: simulator's full-extension limit).
-TRANSMISSION_LIMIT = 0.05
 
 
 def check_configuration(plant: ArisPlant, x, limit: float = TRANSMISSION_LIMIT) -> None:

@@ -5,7 +5,7 @@
   plant's Functions run as compiled C when a C compiler exists (:mod:`aris_ctrl.numerics.codegen`;
   compiled once per model, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
 * **Closure**: the state is the flotor pose and twist; the 48 angles come from each
-  linkage's closed-form inverse kinematics (:func:`~aris_ctrl.mechanics.plant.chain_inverse`),
+  linkage's closed-form inverse kinematics (:func:`~aris_ctrl.mechanics.linkage.chain_inverse`),
   so every
   chain closes by construction (coordinate partitioning with exact projection).  The
   reported closure error is the forward-kinematics residual of every chain at every output
@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from ..conventions import DIST_POINT, DISTURBANCE_NAMES, STATE_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, FullExtensionError
 from ..mechanics.plant import ArisPlant, TruthModel
 from .compiled import compiled_plant
@@ -197,8 +198,7 @@ class SimulationResult:
         """Write the series to CSV (written whole: a temporary file, then renamed)."""
         path = Path(path)
         cols = {"t": self.t}
-        for i, n in enumerate(("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz",
-                               "wx", "wy", "wz")):
+        for i, n in enumerate(STATE_NAMES):
             cols[n] = self.x[:, i]
         for i, n in enumerate(("xS", "yS", "zS")):
             cols[n] = self.position_S[:, i]
@@ -230,7 +230,7 @@ def initial_state(r=(0, 0, 0), theta=(0, 0, 0), v=(0, 0, 0), w=(0, 0, 0)) -> np.
 #: CVODES settings: Adams with functional iteration — the rigid-body dynamics are not stiff
 #: (the linkages add no degrees of freedom), and no Jacobian has to be generated, so an
 #: integrator is created in milliseconds.
-_DEFAULT_OPTS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 20000,
+INTEGRATOR_OPTIONS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 20000,
                  "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
 
 
@@ -246,14 +246,14 @@ def _make_integrator(rhs_of, n_p, n_out, key_cache, key, opts):
     ode = P[1] * rhs_of(x, t, P[2:])
     grid = [k / n_out for k in range(1, n_out + 1)]
     F = ca.integrator(f"sim{len(key_cache)}", "cvodes", {"x": x, "t": s, "p": P, "ode": ode},
-                      0.0, grid, {**_DEFAULT_OPTS, **opts})
+                      0.0, grid, {**INTEGRATOR_OPTIONS, **opts})
     key_cache[key] = F
     return F
 
 
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
-             transmission_limit: float = 0.05, on_full_extension: str = "stop",
+             transmission_limit: float = TRANSMISSION_LIMIT, on_full_extension: str = "stop",
              chunk: int = 2000, integrator_options: dict | None = None) -> SimulationResult:
     """Simulate the nonlinear ARIS model.
 
@@ -443,16 +443,15 @@ def simulate_truth(truth: TruthModel, t_grid, inputs: dict | None = None, x0=Non
     """Simulate the truth model (the free rack) on the same grid and inputs."""
     t_grid = np.asarray(t_grid, float)
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float)
-    names = ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z",
-             "as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
+    names = DISTURBANCE_NAMES
     inputs = {k: v for k, v in (inputs or {}).items() if not k.startswith("f_act")}
-    rd = np.array([0.5, 0.5, 0.5]) if dist_point is None else np.asarray(dist_point, float)
+    rd = np.array(DIST_POINT) if dist_point is None else np.asarray(dist_point, float)
     x = ca.MX.sym("x", 12)
     t = ca.MX.sym("t")
     w, _ = _inputs_expr(names, inputs, t)
     ode = truth.rhs(x, w, rd, 1.0 if dist_frame == "stator" else 0.0)
     F = ca.integrator("truth", "cvodes", {"x": x, "t": t, "ode": ode}, float(t_grid[0]),
-                      [float(v) for v in t_grid[1:]], _DEFAULT_OPTS)
+                      [float(v) for v in t_grid[1:]], INTEGRATOR_OPTIONS)
     X = np.hstack([x0.reshape(-1, 1), np.array(F(x0=x0)["xf"])]).T
     wfun = ca.Function("w", [t], [w])
     W = np.array(wfun.map(len(t_grid))(t_grid.reshape(1, -1))).T

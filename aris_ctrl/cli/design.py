@@ -100,8 +100,8 @@ def _job(design, out_dir, force, validate, quiet):
 
 
 def _run_job(design, out_dir, force, validate, quiet):
+    from ..design.job import run_design
     from ..design.spec import design_model, load_design
-    from ..io.gains import run_design
     from ..mechanics.plant_cache import load_or_build
 
     spec = load_design(design)
@@ -190,7 +190,7 @@ def run_validate_cmd(args) -> int:
 
 
 def run_report_cmd(args) -> int:
-    from ..report.report import ReportExistsError, _summary
+    from ..report.report import ReportExistsError, summary_markdown
 
     path = Path(args.gains)
     try:
@@ -211,6 +211,6 @@ def run_report_cmd(args) -> int:
         return EXIT_BAD_INPUT
     out.mkdir(parents=True, exist_ok=True)
     (out / "merits.json").write_text(json.dumps(merits, indent=1))
-    (out / "summary.md").write_text(_summary(merits, []))
+    (out / "summary.md").write_text(summary_markdown(merits, []))
     print(f"wrote {out}/summary.md")
     return EXIT_OK

@@ -8,12 +8,13 @@ import time
 
 import numpy as np
 
+from ..conventions import AXES
 from . import EXIT_OK
 from .linearize import add_linear_model_arguments, load_for_linearization
 
 __all__ = ["register", "run", "modal_table"]
 
-_POSE = ("x", "y", "z", "roll", "pitch", "yaw")
+_POSE = AXES
 
 
 def register(subparsers) -> None:

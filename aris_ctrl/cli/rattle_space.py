@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..conventions import TRANSMISSION_LIMIT
 from . import EXIT_BAD_INPUT, EXIT_OK, add_model_arguments, error, model_from_args
 
 __all__ = ["register", "run"]
@@ -34,12 +35,14 @@ def register(subparsers) -> None:
                     "the largest translation along it and rotation about it before a linkage "
                     "reaches its singular limit (transmission cos Q2 cos Q3 = 0: fully "
                     "extended or folded), the linkage(s) that reach it, and the motion at "
-                    "which the smallest transmission reaches --threshold (the simulator's "
+                    "which the smallest transmission reaches --transmission-limit (the simulator's "
                     "full-extension event). With --plot, also sample the boundary of the "
                     "translational workspace at zero rotation and draw both.")
     add_model_arguments(p)
-    p.add_argument("--threshold", type=_threshold, default=0.05,
-                   help="transmission threshold (default 0.05, the simulator's)")
+    p.add_argument("--transmission-limit", "--threshold", dest="transmission_limit",
+                   type=_threshold, default=TRANSMISSION_LIMIT,
+                   help=f"transmission limit (default {TRANSMISSION_LIMIT:g}, the simulator's; "
+                   "--threshold is the old spelling)")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="draw the per-axis limits and the translational workspace boundary")
     p.add_argument("--rays", nargs=2, type=int, metavar=("N_EL", "N_AZ"), default=(19, 36),
@@ -59,7 +62,7 @@ def run(args) -> int:
         error("--rays needs at least 2 elevations and 2 azimuths")
         return EXIT_BAD_INPUT
     kin = Kinematics(model_from_args(args))
-    rs = kin.axis_limits(args.threshold)
+    rs = kin.axis_limits(args.transmission_limit)
     wb = kin.workspace_boundary(*args.rays) if args.plot else None
     if args.json:
         out = {"threshold": rs.threshold, "limits": [

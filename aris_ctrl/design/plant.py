@@ -65,6 +65,7 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
+from ..conventions import AXES, DIRECT_INPUT_NAMES, MICRO_G, STATOR_INPUT_NAMES
 from ..errors import ArisError
 
 __all__ = [
@@ -76,20 +77,13 @@ __all__ = [
     "build_design_plant",
     "acceleration_weight",
     "load_design_plant",
-    "AXES",
     "ACC_NAMES",
-    "MICRO_G",
 ]
 
-#: One micro-g in ft/s² (standard gravity 32.174 ft/s²).
-MICRO_G = 32.174e-6
-
-#: The six rigid-body axes, in the order of the pose and of every per-axis table.
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: Names of the flotor's absolute acceleration outputs (linear ft/s², H; angular rad/s², F).
 ACC_NAMES = ("acc_x", "acc_y", "acc_z", "alpha_x", "alpha_y", "alpha_z")
-_STATOR = ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
-_DIRECT = ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z")
+_STATOR = STATOR_INPUT_NAMES
+_DIRECT = DIRECT_INPUT_NAMES
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..conventions import MICRO_G, STATOR_INPUT_NAMES
 from ..errors import ArisError
-from .plant import MICRO_G
 
 __all__ = ["iss_requirement", "third_octave_bands", "band_rms", "check_requirement",
            "RequirementResult", "iss_like_stator_acceleration", "load_stator_series",
@@ -161,7 +161,7 @@ def load_stator_series(path, t) -> np.ndarray:
     """A tabulated stator acceleration (CSV with header ``t, as_x … als_z`` — missing
     columns are zero — or NPZ with ``t`` and ``a`` (N × 6)), interpolated onto ``t``."""
     path = Path(path)
-    names = ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
+    names = STATOR_INPUT_NAMES
     if path.suffix == ".npz":
         with np.load(path) as d:
             tt, A = np.asarray(d["t"], float), np.asarray(d["a"], float)

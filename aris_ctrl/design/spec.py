@@ -47,14 +47,16 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..conventions import MICRO_G
 from ..errors import DesignFileError
-from .plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
+from .methods import DESIGN_OPTIONS, METHOD_NAMES, REGISTRY, SYNTHESIS_KEYS
+from .plant import ActuatorData, DisturbanceData, SensorData, Weights
 
 __all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
            "design_plant"]
 
-#: Synthesis methods a design file may name (see :mod:`aris_ctrl.design.synthesis`).
-METHODS = ("lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state")
+#: Synthesis methods a design file may name (:data:`aris_ctrl.design.methods.METHOD_NAMES`).
+METHODS = METHOD_NAMES
 
 
 @dataclass(frozen=True)
@@ -176,6 +178,31 @@ class _Reader:
         return v
 
 
+def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
+    """``[synthesis]``: the options of the design's methods (:mod:`.methods`) and the
+    design plant's ``delay_samples``; an option of none of the design's methods is an
+    error (it would be silently unused)."""
+    sy = rd.table("synthesis", set(SYNTHESIS_KEYS))
+    used = {method, *compare}
+    synthesis = {}
+    for key in sy:
+        takers = [m for m in METHOD_NAMES if key in {o.name for o in REGISTRY[m].options}]
+        if takers and not used & set(takers):
+            rd.fail("synthesis", key, f"an option of the design's method(s) "
+                    f"({', '.join(sorted(used))}); it is one of {', '.join(takers)}")
+        opt = SYNTHESIS_KEYS[key]
+        if opt.kind == "boolean":
+            synthesis[key] = rd.boolean(sy, "synthesis", key, opt.default)
+        else:
+            synthesis[key] = rd.number(sy, "synthesis", key, positive=opt.positive,
+                                       nonneg=opt.minimum is not None and opt.minimum <= 0)
+            if opt.minimum is not None and synthesis[key] < opt.minimum:
+                rd.fail("synthesis", key, f"a number ≥ {opt.minimum:g}")
+    for opt in DESIGN_OPTIONS:
+        synthesis.setdefault(opt.name, opt.default)
+    return synthesis
+
+
 def load_design(path) -> DesignSpec:
     """Load and validate a design file.
 
@@ -292,17 +319,7 @@ def load_design(path) -> DesignSpec:
     rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
     flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
 
-    sy = rd.table("synthesis", {"strictly_proper", "coupling_margin", "time_limit",
-                                "suboptimality", "delay_samples"})
-    synthesis = {}
-    if "strictly_proper" in sy:
-        synthesis["strictly_proper"] = rd.boolean(sy, "synthesis", "strictly_proper", False)
-    for key in ("coupling_margin", "time_limit", "suboptimality"):
-        if key in sy:
-            synthesis[key] = rd.number(sy, "synthesis", key, positive=True)
-    synthesis["delay_samples"] = rd.number(sy, "synthesis", "delay_samples", 1.0, nonneg=True)
-    if synthesis.get("suboptimality", 1.0) < 1.0:
-        rd.fail("synthesis", "suboptimality", "a number ≥ 1")
+    synthesis = _synthesis_table(rd, method, compare)
 
     v = rd.table("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
                                 "sampled", "duration_s", "seed", "spectrum",

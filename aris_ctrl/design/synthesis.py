@@ -42,11 +42,12 @@ import control as ct
 import numpy as np
 
 from ..errors import SynthesisError
+from .loop import h2_norm, hinf_norm
+from .methods import REGISTRY
 from .plant import DesignPlant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
-           "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins",
-           "check_well_posed"]
+           "synthesize", "METHODS", "check_well_posed"]
 
 
 @dataclass
@@ -98,28 +99,6 @@ class SynthesisResult:
                 "state_feedback": self.state_feedback, "time_s": self.time,
                 "solver": {k: v for k, v in self.solver.items()
                            if isinstance(v, str | int | float | bool | type(None))}}
-
-
-# --------------------------------------------------------------------------- norms
-def hinf_norm(sys: ct.StateSpace, tol: float = 1e-8) -> float:
-    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance."""
-    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
-        return math.inf
-    if sys.nstates == 0:
-        return float(np.linalg.norm(sys.D, 2))
-    return float(ct.system_norm(sys, p="inf", tol=tol, print_warning=False))
-
-
-def h2_norm(sys: ct.StateSpace) -> float:
-    """H2 norm (``inf`` when unstable or with a direct feedthrough)."""
-    if np.any(sys.D != 0):
-        return math.inf
-    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
-        return math.inf
-    import scipy.linalg
-
-    Wc = scipy.linalg.solve_continuous_lyapunov(sys.A, -sys.B @ sys.B.T)
-    return float(np.sqrt(max(np.trace(sys.C @ Wc @ sys.C.T), 0.0)))
 
 
 def _blocks(P: ct.StateSpace, nmeas: int, ncon: int):
@@ -539,8 +518,8 @@ def _reconstruct(A, B2, C2, X, Y, Ah, Bh, Ch, Dk, info, rtol=1e-9):
 
 
 # --------------------------------------------------------------------------- dispatch
-METHODS = {"lqr": lqr, "lqg": lqg, "h2": h2, "hinf": hinf, "hinf_lmi": hinf_lmi,
-           "hinf_lmi_state": hinf_lmi_state}
+#: Method name → function, for every method of :data:`aris_ctrl.design.methods.REGISTRY`.
+METHODS = {name: globals()[name] for name in REGISTRY}
 
 
 def synthesize(dp: DesignPlant, method: str, **options) -> SynthesisResult:
@@ -549,77 +528,3 @@ def synthesize(dp: DesignPlant, method: str, **options) -> SynthesisResult:
         raise SynthesisError(f"unknown synthesis method {method!r} (known: "
                              f"{', '.join(METHODS)})", method=method, status="unknown")
     return METHODS[method](dp, **options)
-
-
-# --------------------------------------------------------------------------- after synthesis
-def discretize(K: ct.StateSpace, dt: float, method: str = "tustin") -> ct.StateSpace:
-    """The controller sampled at ``dt`` (``control.sample_system``), names kept."""
-    Kd = ct.sample_system(K, dt, method=method)
-    return ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, dt=dt, inputs=list(K.input_labels),
-                 outputs=list(K.output_labels), name=f"{K.name}_d")
-
-
-def stability_margins(dp: DesignPlant, K_phys: ct.StateSpace, freqs_hz=None) -> dict:
-    """Margins of the loop broken at the coil commands (physical controller, 8 coils).
-
-    Returns the multivariable disk margin ``α = min_ω σ_min(I + L(jω))`` (simultaneous gain
-    margin ``[1/(1+α), 1/(1−α)]``, phase margin ``2 asin(α/2)``) and loop-at-a-time gain and
-    phase margins of each coil (the other loops closed).
-    """
-    G = dp.analysis_plant()
-    n = dp.n_act
-    meas = list(dp.measurement_names)
-    cmds = list(dp.command_names)
-    Gu = G[[list(G.output_labels).index(m) for m in meas],
-           [list(G.input_labels).index(c) for c in cmds]]
-    dt = K_phys.dt
-    if dt not in (0, None):
-        Gu = ct.sample_system(ct.ss(Gu.A, Gu.B, Gu.C, Gu.D), dt, method="zoh")
-    f = np.logspace(-3, np.log10(0.45 / dt) if dt else 3, 400) if freqs_hz is None else \
-        np.asarray(freqs_hz)
-    L = ct.ss(K_phys.A, K_phys.B, K_phys.C, K_phys.D, dt=K_phys.dt) * ct.ss(
-        Gu.A, Gu.B, Gu.C, Gu.D, dt=Gu.dt)
-    Lf = L.frequency_response(2 * np.pi * f).frdata  # (n, n, nf); L = K G with u → −u feedback
-    # the controller's sign convention: u = K y (positive feedback), so the return difference
-    # is I − L
-    smin = np.array([np.linalg.svd(np.eye(n) - Lf[:, :, k], compute_uv=False).min()
-                     for k in range(len(f))])
-    alpha = float(smin.min())
-    out = {"disk_alpha": alpha,
-           "disk_gain_margin": [1.0 / (1.0 + alpha), (1.0 / (1.0 - alpha)) if alpha < 1
-                                else math.inf],
-           "disk_phase_margin_deg": math.degrees(2 * math.asin(min(alpha / 2, 1.0))),
-           "disk_frequency_hz": float(f[int(np.argmin(smin))])}
-    gms, pms = [], []
-    for i in range(n):
-        # loop i broken, others closed: L_i = −[ (I − L)^-1 ... ]; use the SISO formula
-        # l_i(jω) = 1 − 1/[(I − L)^{-1}]_ii
-        li = np.array([1.0 - 1.0 / np.linalg.inv(np.eye(n) - Lf[:, :, k])[i, i]
-                       for k in range(len(f))])
-        gm, pm = _siso_margins(-li, f)
-        gms.append(gm)
-        pms.append(pm)
-    out["loop_gain_margins_db"] = gms
-    out["loop_phase_margins_deg"] = pms
-    return out
-
-
-def _siso_margins(l: np.ndarray, f: np.ndarray):
-    """Gain (dB) and phase (deg) margins of a negative-feedback loop gain sampled on ``f``:
-    the smallest over every crossing of |l| = 1 (phase) and of ∠l = ±180° with |l| < 1."""
-    mag = np.abs(l)
-    pm = math.inf
-    for k in range(len(f) - 1):
-        if (mag[k] - 1) * (mag[k + 1] - 1) <= 0 and mag[k] != mag[k + 1]:
-            t = (1 - mag[k]) / (mag[k + 1] - mag[k])
-            z = l[k] + t * (l[k + 1] - l[k])
-            pm = min(pm, 180.0 - abs(math.degrees(np.angle(z))))
-    gm = math.inf
-    im = l.imag
-    for k in range(len(f) - 1):
-        if im[k] * im[k + 1] <= 0 and im[k] != im[k + 1]:
-            t = -im[k] / (im[k + 1] - im[k])
-            re = l[k].real + t * (l[k + 1].real - l[k].real)
-            if -1 < re < 0:
-                gm = min(gm, -20 * math.log10(-re))
-    return float(gm), float(pm)

@@ -32,17 +32,18 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..conventions import AXES, STATOR_INPUT_NAMES, TRANSMISSION_LIMIT, renamed_keywords
 from ..errors import ArisError
-from .plant import AXES, DesignPlant
+from .loop import closed_loop_matrices
+from .plant import DesignPlant
 
-__all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "closed_loop_matrices",
+__all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "NonlinearLoop",
+           "stator_function",
            "simulate_closed_loop", "sine_dwell", "measurement_noise", "pose_robustness",
            "broadband_inputs", "broadband_run",
-           "validate_design",
-           "TRANSMISSION_LIMIT"]
+           "validate_design"]
 
-TRANSMISSION_LIMIT = 0.05
-_STATOR = ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
+_STATOR = STATOR_INPUT_NAMES
 
 
 @dataclass
@@ -89,68 +90,30 @@ class ValidationResult:
                 "dwell_margins": self.margins, "broadband_margins": self.broadband_margins}
 
 
-# --------------------------------------------------------------------------- linear loop
-def closed_loop_matrices(dp: DesignPlant, K) -> tuple:
-    """The linear closed loop in the validation's state order ``[x, x_K, f]``:
-    ``ż = A z + B a_s`` (continuous controller), with ``C`` giving the flotor acceleration."""
-    G = dp.linear
-    ins = list(G.input_labels)
-    outs = list(G.output_labels)
-    n = dp.n_act
-    fi = [ins.index(f"f_act{k + 1}") for k in range(n)]
-    si = [ins.index(s) for s in _STATOR]
-    mi = [outs.index(m) for m in dp.measurement_names]
-    ai = [outs.index(a) for a in ("acc_x", "acc_y", "acc_z", "alpha_x", "alpha_y", "alpha_z")]
-    A, B, C, D = G.A, G.B, G.C, G.D
-    Ak, Bk, Ck, Dk = K.A, K.B, K.C, K.D
-    nk = Ak.shape[0]
-    wc, kf = dp.actuators.omega, dp.actuators.force_per_ampere
-    Cy, Dyf, Dys = C[mi], D[np.ix_(mi, fi)], D[np.ix_(mi, si)]
-    N = 12 + nk + n
-    Acl = np.zeros((N, N))
-    Bcl = np.zeros((N, 6))
-    Acl[:12, :12] = A
-    Acl[:12, 12 + nk:] = B[:, fi]
-    Bcl[:12] = B[:, si]
-    Acl[12:12 + nk, :12] = Bk @ Cy
-    Acl[12:12 + nk, 12:12 + nk] = Ak
-    Acl[12:12 + nk, 12 + nk:] = Bk @ Dyf
-    Bcl[12:12 + nk] = Bk @ Dys
-    # ḟ = ωc (kf i − f), i = Ck xK + Dk y
-    Acl[12 + nk:, :12] = wc * kf * Dk @ Cy
-    Acl[12 + nk:, 12:12 + nk] = wc * kf * Ck
-    Acl[12 + nk:, 12 + nk:] = wc * (kf * Dk @ Dyf - np.eye(n))
-    Bcl[12 + nk:] = wc * kf * Dk @ Dys
-    Ca = np.zeros((6, N))
-    Ca[:, :12] = C[ai]
-    Ca[:, 12 + nk:] = D[np.ix_(ai, fi)]
-    Da = D[np.ix_(ai, si)]
-    return Acl, Bcl, Ca, Da
-
-
 # --------------------------------------------------------------------------- nonlinear loop
-def _params(plant, k, c):
-    kd, cd, _, _ = plant.default_parameters()
-    k = kd if k is None else np.broadcast_to(np.asarray(k, float), kd.shape)
-    c = cd if c is None else np.broadcast_to(np.asarray(c, float), cd.shape)
-    return ca.DM(k), ca.DM(c), ca.DM([0.0, 0.0, 0.0]), 0.0
+def _params(plant, stiffness, damping) -> np.ndarray:
+    """The packed plant parameters: the given (or the model's) joint stiffness and damping,
+    the direct force at the mass centre (the validation applies none)."""
+    return plant.parameters(stiffness, damping, dist_point=(0.0, 0.0, 0.0))
 
 
-class _Loop:
+class NonlinearLoop:
     """The symbolic pieces of one plant + controller loop (built once, reused by every run).
 
-    ``compiled``: use :func:`~aris_ctrl.analysis.compiled.compiled_plant` (C, no derivatives) — for
-    the
-    sampled loop, which needs no Jacobian; the continuous loop's BDF needs exact ones."""
+    ``compiled``: use :func:`~aris_ctrl.analysis.compiled.compiled_plant` (C, no
+    derivatives) — for the sampled loop, which needs no Jacobian; the continuous loop's BDF
+    needs exact ones."""
 
-    def __init__(self, plant, dp: DesignPlant, K, k=None, c=None, compiled: bool = False):
+    def __init__(self, plant, dp: DesignPlant, K, stiffness=None, damping=None,
+                 compiled: bool = False):
         if compiled:
             from ..analysis.compiled import compiled_plant
 
             plant = compiled_plant(plant)
         self.plant, self.dp, self.K = plant, dp, K
         self.n = plant.n_act
-        self.par = _params(plant, k, c)
+        self.P = _params(plant, stiffness, damping)
+        self.par = plant.split_parameters(self.P)
         self.Ak, self.Bk, self.Ck, self.Dk = (ca.DM(np.asarray(M, float))
                                               for M in (K.A, K.B, K.C, K.D))
         self.nk = int(np.asarray(K.A).shape[0])
@@ -163,11 +126,11 @@ class _Loop:
         return z[:12], z[12:12 + nk], z[12 + nk:]
 
     def plant_terms(self, x, f, a_s):
-        """ẋ, the measurements y (heads' axes, gaps) and all the plant's outputs."""
+        """ẋ, the measurements y (heads' axes, gaps) and all the plant's outputs by name."""
         w = ca.vertcat(f, ca.MX.zeros(6), a_s)
         xdot = self.plant.rhs(x, w, *self.par)
-        out = self.plant.outputs(x, w, *self.par)
-        return xdot, ca.vertcat(out[9], out[10]), out
+        out = self.plant.named_outputs(x, w, self.P)
+        return xdot, ca.vertcat(out["accel"], out["gap"]), out
 
     def command(self, xk, y):
         return ca.mtimes(self.Ck, xk) + ca.mtimes(self.Dk, y)
@@ -208,16 +171,16 @@ class _Loop:
         x, _, f = self.split(z)
         a_s = a_fun(t)
         _, _, out = self.plant_terms(x, f, a_s)
-        acc = out[8] + a_s  # absolute: relative twist rate + stator's (small angles)
-        tau = ca.mmin(ca.fabs(out[2]))
-        fn = ca.Function("collect", [z, t], [acc, out[10], f, tau, a_s])
+        acc = out["udot"] + a_s  # absolute: relative twist rate + stator's (small angles)
+        tau = ca.mmin(ca.fabs(out["transmission"]))
+        fn = ca.Function("collect", [z, t], [acc, out["gap"], f, tau, a_s])
         A_, G_, F_, T_, S_ = (np.array(v) for v in fn.map(len(t_grid))(Z.T, t_grid.reshape(1, -1)))
         return ClosedLoopRun(t=t_grid, z=Z, stator=S_.T, flotor_acc=A_.T, gaps=G_.T,
                              forces=F_.T, min_transmission=float(T_.min()),
                              sampled=self.sampled)
 
 
-def _stator_fun(stator, t_grid):
+def stator_function(stator, t_grid):
     if callable(stator):
         return stator
     S = np.asarray(stator, float)
@@ -225,8 +188,9 @@ def _stator_fun(stator, t_grid):
     return lambda t: interp(ca.fmin(ca.fmax(t, t_grid[0]), t_grid[-1]))
 
 
-def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, k=None,
-                         c=None, substeps: int = 1, rtol: float = 1e-6, atol: float = 1e-10,
+@renamed_keywords(k="stiffness", c="damping")
+def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, stiffness=None,
+                         damping=None, substeps: int = 1, rtol: float = 1e-6, atol: float = 1e-10,
                          noise=None, compiled: bool = True) -> ClosedLoopRun:
     """Run the nonlinear closed loop.
 
@@ -244,7 +208,8 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
         Stator acceleration (ft/s², rad/s²); an array is interpolated linearly on t_grid.
     z0 : array, optional
         Initial augmented state (default: rest at home).
-    k, c : joint stiffness and damping (default: the model's).
+    stiffness, damping : float or array (6n,), optional
+        Joint stiffness, lbf·ft/rad, and damping, lbf·ft·s/rad (default: the model's).
     noise : array (N − 1, n_measurements), optional
         Sampled loop: measurement noise added at each sample (heads' axes ft/s², gaps ft).
     compiled : bool
@@ -252,9 +217,9 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
     """
     t_grid = np.asarray(t_grid, float)
     sampled = K.dt not in (0, None)
-    L = _Loop(plant, dp, K, k, c, compiled=compiled and sampled)
+    L = NonlinearLoop(plant, dp, K, stiffness, damping, compiled=compiled and sampled)
     z0 = np.zeros(L.N) if z0 is None else np.asarray(z0, float)
-    a_fun = _stator_fun(stator, t_grid)
+    a_fun = stator_function(stator, t_grid)
     z = ca.MX.sym("z", L.N)
     t = ca.MX.sym("t")
     if not sampled:
@@ -286,8 +251,9 @@ def measurement_noise(dp: DesignPlant, n_samples: int, dt: float, seed: int = 1)
     return rng.standard_normal((n_samples, len(dens))) * dens * math.sqrt(0.5 / dt)
 
 
-def pose_robustness(plant, dp: DesignPlant, Kc, *, k=None, c=None, translation: float = 0.02,
-                    rotation: float = 0.005) -> dict:
+@renamed_keywords(k="stiffness", c="damping")
+def pose_robustness(plant, dp: DesignPlant, Kc, *, stiffness=None, damping=None,
+                    translation: float = 0.02, rotation: float = 0.005) -> dict:
     """Stability of the nonlinear loop linearized away from home.
 
     The continuous loop's Jacobian ``∂ż/∂z`` (exact, CasADi AD of the nonlinear plant) at
@@ -302,7 +268,7 @@ def pose_robustness(plant, dp: DesignPlant, Kc, *, k=None, c=None, translation: 
         ``max_real_part`` (1/s, worst over the poses), ``worst_pose`` (axis and offset),
         ``per_pose`` (list of ``[axis, offset, max real part]``), ``home`` (at home).
     """
-    L = _Loop(plant, dp, Kc, k, c)
+    L = NonlinearLoop(plant, dp, Kc, stiffness, damping)
     z = ca.MX.sym("z", L.N)
     J = ca.Function("loop_jacobian", [z], [ca.jacobian(L.zdot(z, ca.DM.zeros(6)), z)])
 
@@ -362,7 +328,7 @@ def dwell_amplitude(f_hz: float, axis: int, amplitude_ft: float) -> float:
 
 def _tustin_map(Kc, Kd):
     """``(M, N)`` with ``x_d = M x_c + N y`` the state of ``Kd`` (Kc by Tustin, as
-    :func:`aris_ctrl.design.synthesis.discretize`) that matches ``Kc``'s state ``x_c`` with input
+    :func:`aris_ctrl.design.loop.discretize`) that matches ``Kc``'s state ``x_c`` with input
     ``y``: ``M = I − A h/2``, ``N = −(h/2) B``; None when ``Kd`` is not ``Kc``'s Tustin
     realization."""
     h = float(Kd.dt)
@@ -397,13 +363,14 @@ class DwellRunner:
         Output points per period (continuous loop).
     """
 
+    @renamed_keywords(k="stiffness", c="damping")
     def __init__(self, plant, dp, K, *, Kc=None, periods: float = 2.0,
-                 points_per_period: int = 64, k=None, c=None):
+                 points_per_period: int = 64, stiffness=None, damping=None):
         self.dp, self.K = dp, K
         self.Kc = Kc if Kc is not None else K
         self.periods = float(periods)
         self.sampled = K.dt not in (0, None)
-        self.L = _Loop(plant, dp, K, k, c, compiled=self.sampled)
+        self.L = NonlinearLoop(plant, dp, K, stiffness, damping, compiled=self.sampled)
         L = self.L
         self._A, self._B, _, _ = closed_loop_matrices(dp, self.Kc)  # the starting states
         z = ca.MX.sym("z", L.N)
@@ -476,13 +443,14 @@ class DwellRunner:
         return Y / U, run
 
 
+@renamed_keywords(k="stiffness", c="damping")
 def sine_dwell(plant, dp, K, f_hz: float, axis: int, *, amplitude_ft: float = 0.005,
-               periods: float = 2.0, points_per_period: int = 64, k=None, c=None,
+               periods: float = 2.0, points_per_period: int = 64, stiffness=None, damping=None,
                Kc=None) -> tuple[complex, ClosedLoopRun]:
     """Measured transmissibility ``T_axis,axis(f)`` (complex) and the run, for one dwell
     (:class:`DwellRunner`; ``Kc`` gives the starting state of a discrete ``K``)."""
     runner = DwellRunner(plant, dp, K, Kc=Kc, periods=periods,
-                         points_per_period=points_per_period, k=k, c=c)
+                         points_per_period=points_per_period, stiffness=stiffness, damping=damping)
     return runner(f_hz, axis, dwell_amplitude(f_hz, axis, amplitude_ft))
 
 
@@ -507,7 +475,8 @@ def broadband_inputs(dp: DesignPlant, Kd, validation, duration: float | None = N
             "z0": z0}
 
 
-def broadband_run(plant, dp: DesignPlant, Kd, validation, *, k=None, c=None,
+@renamed_keywords(k="stiffness", c="damping")
+def broadband_run(plant, dp: DesignPlant, Kd, validation, *, stiffness=None, damping=None,
                   duration: float | None = None, compiled: bool = True) -> ClosedLoopRun:
     """The validation's broadband run of the sampled loop: ``duration`` s (default the
     design's ``duration_s``) of :func:`broadband_inputs`.
@@ -524,11 +493,13 @@ def broadband_run(plant, dp: DesignPlant, Kd, validation, *, k=None, c=None,
         The plant as compiled C when a compiler exists.
     """
     inp = broadband_inputs(dp, Kd, validation, duration)
-    return simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=k, c=c,
-                                noise=inp["noise"], compiled=compiled)
+    return simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"],
+                                stiffness=stiffness, damping=damping, noise=inp["noise"],
+                                compiled=compiled)
 
 
-def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
+@renamed_keywords(k="stiffness", c="damping")
+def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, stiffness=None, damping=None,
                     axes=range(6), progress=None) -> ValidationResult:
     """Validate one design on the nonlinear plant.
 
@@ -547,7 +518,8 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
         The physical controller, continuous and sampled.
     spec : DesignSpec
         For ``[validation]`` and ``[limits]``.
-    k, c : joint stiffness and damping (default: the model's).
+    stiffness, damping : float or array (6n,), optional
+        Joint stiffness, lbf·ft/rad, and damping, lbf·ft·s/rad (default: the model's).
     axes : iterable of int
         The axes to dwell on.
     progress : callable, optional
@@ -560,17 +532,18 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     v = spec.validation
     freqs = list(v.frequencies_hz)
     t0 = time.perf_counter()
-    robustness = pose_robustness(plant, dp, Kc, k=k, c=c, translation=v.amplitude_ft * 4,
-                                 rotation=v.amplitude_ft * 2)
+    robustness = pose_robustness(plant, dp, Kc, stiffness=stiffness, damping=damping,
+                                 translation=v.amplitude_ft * 4, rotation=v.amplitude_ft * 2)
     if progress is not None:
         progress("robustness over the rattle space")
     t1 = time.perf_counter()
     Tn = np.full((len(freqs), 6), np.nan)
     Ts = np.full((len(freqs), 6), np.nan) if v.sampled else None
     margins = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
-    cont = DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods), k=k, c=c)
-    samp = DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods), k=k,
-                       c=c) if v.sampled and max(freqs) >= 1.0 else None
+    cont = DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods), stiffness=stiffness,
+                       damping=damping)
+    samp = DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods), stiffness=stiffness,
+                       damping=damping) if v.sampled and max(freqs) >= 1.0 else None
     for i, fz in enumerate(freqs):
         for a in axes:
             amp = dwell_amplitude(fz, a, v.amplitude_ft)
@@ -593,7 +566,7 @@ def validate_design(plant, dp: DesignPlant, Kc, Kd, spec, k=None, c=None,
     t2 = time.perf_counter()
     res.times_s = {"robustness": t1 - t0, "dwells": t2 - t1}
     if v.duration_s > 0:
-        run = broadband_run(plant, dp, Kd, v, k=k, c=c)
+        run = broadband_run(plant, dp, Kd, v, stiffness=stiffness, damping=damping)
         res.broadband = run
         m = {"max_gap_ft": 0.0, "max_force_lbf": 0.0, "min_transmission": 1.0}
         _merge(m, run)

@@ -1,10 +1,10 @@
 """Inverse kinematics of all the linkages, their singular (full-extension) limits, and the
 flotor's rattle space — the role the reference gave its CAD package, ENVISION (§2, fig. 3).
 
-Everything here is built from the one definition of a linkage in :mod:`aris_ctrl.mechanics.plant`:
-the closed-form inverse :func:`~aris_ctrl.mechanics.plant.chain_inverse` is the analytic start and
-the forward kinematics :func:`~aris_ctrl.mechanics.plant.chain_kinematics` (which interprets
-:data:`~aris_ctrl.mechanics.plant.CHAIN`) is the closure that Newton's method refines and that the
+Everything here is built from the one definition of a linkage in :mod:`aris_ctrl.mechanics.linkage`:
+the closed-form inverse :func:`~aris_ctrl.mechanics.linkage.chain_inverse` is the analytic start and
+the forward kinematics :func:`~aris_ctrl.mechanics.linkage.chain_kinematics` (which interprets
+:data:`~aris_ctrl.mechanics.linkage.CHAIN`) is the closure that Newton's method refines and that the
 reported residual measures.  The numeric CasADi Functions are built once per model by
 :class:`Kinematics`.
 
@@ -39,7 +39,7 @@ rank, and the linkage can push the flotor no further.  Two measures, both report
   text-book "span = pushrod + arm" and "span = |pushrod − arm|".  The span margin is
   ``min(s_ext − s, s − s_fold)``: positive inside, 0 at the limit, and negative — the
   distance beyond the extreme, ft — for a pose the linkage cannot reach (``|reach| > 1``
-  in :func:`~aris_ctrl.mechanics.plant.chain_inverse`).
+  in :func:`~aris_ctrl.mechanics.linkage.chain_inverse`).
 
 Close to the limit the span margin goes as ``τ²`` (a double root): ``τ = 0.05`` is a span
 within a few 1e-4 ft of its extreme.  The *nearest* linkage of a pose is the one with the
@@ -64,9 +64,10 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from ..conventions import AXES, JOINT_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, SingularConfigurationError
-from ..model.data import JOINT_NAMES, Model
-from .plant import _home_branch, _pose_kinematics, chain_inverse, chain_kinematics
+from ..model.data import Model
+from .linkage import chain_inverse, chain_kinematics, euler123, home_branch, pose_kinematics
 
 __all__ = [
     "AXIS_NAMES",
@@ -84,9 +85,8 @@ __all__ = [
     "pose_vector",
 ]
 
-#: The simulator's default full-extension threshold on the transmission
-#: (aris_ctrl.analysis.simulate).
-DEFAULT_TRANSMISSION_LIMIT = 0.05
+#: The full-extension limit on the transmission (:data:`~aris_ctrl.conventions.TRANSMISSION_LIMIT`).
+DEFAULT_TRANSMISSION_LIMIT = TRANSMISSION_LIMIT
 
 #: Largest closure residual (ft, DCM elements) accepted as a solution.
 CONVERGED = 1e-9
@@ -95,7 +95,7 @@ CONVERGED = 1e-9
 HOME_STEP = (0.02, 0.01)
 
 #: Names of the six pose components (H axes), with their units.
-AXIS_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+AXIS_NAMES = AXES
 AXIS_UNITS = ("ft", "ft", "ft", "rad", "rad", "rad")
 
 #: Points of a linkage returned by :meth:`Kinematics.points` (see plant.chain_kinematics).
@@ -144,7 +144,7 @@ def pose_vector(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray
 
 def dcm_to_euler123(R) -> np.ndarray:
     """Body-fixed 1-2-3 angles of a DCM (columns: turned axes in the original frame) —
-    the inverse of :func:`aris_ctrl.mechanics.plant.euler123` for |pitch| < 90°."""
+    the inverse of :func:`aris_ctrl.mechanics.linkage.euler123` for |pitch| < 90°."""
     R = np.asarray(R, float)
     return np.array([np.arctan2(-R[1, 2], R[2, 2]),
                      np.arctan2(R[0, 2], np.hypot(R[0, 0], R[0, 1])),
@@ -164,7 +164,7 @@ class Margin:
     transmission : ndarray
         ``cos Q2 cos Q3`` on the home branch (1 at home, 0 at the limit; 0 when out of reach).
     reach : ndarray
-        ``c/√(a² + b²)`` of :func:`~aris_ctrl.mechanics.plant.chain_inverse`: +1 fully extended,
+        ``c/√(a² + b²)`` of :func:`~aris_ctrl.mechanics.linkage.chain_inverse`: +1 fully extended,
         −1 folded, beyond ±1 out of reach.
     span : ndarray
         ``|O F1|``, ft.
@@ -390,10 +390,10 @@ class Kinematics:
         self.n_act = n = model.n_actuators
         self.home_position, self.R_S_H = p0, R_H = model.home_pose()
         links = model.linkages
-        self.branches = tuple(_home_branch(lk, p0, R_H) for lk in links)
+        self.branches = tuple(home_branch(lk, p0, R_H) for lk in links)
 
         pose = ca.SX.sym("pose", 6)
-        p, R_F, _ = _pose_kinematics(ca.vertcat(pose, ca.SX.zeros(6)), R_H, p0)
+        p, R_F, _ = pose_kinematics(ca.vertcat(pose, ca.SX.zeros(6)), R_H, p0)
         inv = [chain_inverse(lk, p, R_F, b) for lk, b in zip(links, self.branches, strict=True)]
         q_c = ca.vertcat(*[v[0] for v in inv])
         reach, tau, span = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
@@ -485,7 +485,7 @@ class Kinematics:
             Or ``pose``, the 6-vector (or a 12-state).
         start : {"analytic", "home"}
             Newton's start: the closed-form solution
-            (:func:`~aris_ctrl.mechanics.plant.chain_inverse`,
+            (:func:`~aris_ctrl.mechanics.linkage.chain_inverse`,
             normally exact to round-off, so Newton only verifies it), or all angles zero,
             continued along the straight path from home in steps of at most
             :data:`HOME_STEP` (independent of the closed form; ~2 ms a pose).
@@ -623,8 +623,6 @@ class Kinematics:
 
     def flotor_frame(self, pose):
         """Mass centre (H axes, relative to home, ft) and DCM (columns: F axes in H)."""
-        from .plant import euler123
-
         pose = np.asarray(pose, float)[:6]
         return pose[:3].copy(), np.array(ca.evalf(euler123(ca.DM(pose[3:6]))))
 
@@ -725,7 +723,7 @@ def _span_extremes(lk, p_Fo, R_F):
     """The span's singular lengths along its current direction (module docstring).
 
     The cross flexure F1 and the O→F1 vector in F_i axes are formed as in
-    :func:`~aris_ctrl.mechanics.plant.chain_inverse` (the pose's flexure point, not a chain's)."""
+    :func:`~aris_ctrl.mechanics.linkage.chain_inverse` (the pose's flexure point, not a chain's)."""
     R_Fi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
     F1 = p_Fo - ca.mtimes(R_Fi, ca.SX(lk.flotor_com.reshape(3, 1)))
     w = ca.mtimes(R_Fi.T, F1 - ca.SX(lk.lower_stinger.reshape(3, 1)))

@@ -53,154 +53,34 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..conventions import DIST_POINT, plant_input_names
 from ..model.data import Model
 from . import kane
+from .linkage import (
+    CHAIN,
+    chain_inverse,
+    chain_kinematics,
+    home_branch,
+    pose_kinematics,
+    vee_jacobian,
+)
 
 __all__ = [
-    "CHAIN",
     "ArisPlant",
     "TruthModel",
     "build_plant",
     "build_truth",
-    "euler123",
-    "DIST_POINT",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
-    "STATE_NAMES",
 ]
-
-#: The linkage as data: (child, parent, axis, joint index within the linkage, sign).
-#: Both the symbolic engine pass and the plain forward kinematics interpret this table.
-CHAIN = (
-    ("R", "S", 3, 3, 1.0),
-    ("Q", "R", 2, 4, 1.0),
-    ("P", "Q", 1, 5, 1.0),
-    ("T", "P", 1, 1, 1.0),
-    ("A", "T", 3, 2, 1.0),
-    ("Fi", "A", 3, 0, -1.0),
-)
-
-STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
-
-#: The reference's test point for the direct force: 6 in along F1, F2, F3 from the mass
-#: centre, ft.
-DIST_POINT = (0.5, 0.5, 0.5)
 
 #: Names of the :attr:`ArisPlant.outputs` Function's results, in order.
 OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "kinetic",
                 "position_S", "udot", "accel", "gap")
 
 
-def INPUT_NAMES(n_act: int) -> tuple:
-    """Names of the plant's input vector: coil forces, direct and indirect disturbances."""
-    return (tuple(f"f_act{i + 1}" for i in range(n_act))
-            + ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z")
-            + ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z"))
-
-
-def euler123(theta) -> ca.SX:
-    """DCM of body-fixed 1-2-3 angles: columns are the turned frame's axes in the original."""
-    return ca.mtimes([kane.rot(1, theta[0]), kane.rot(2, theta[1]), kane.rot(3, theta[2])])
-
-
-def _vee_jacobian(R: ca.SX, q: ca.SX) -> ca.SX:
-    """Columns j: vee(Rᵀ ∂R/∂q_j) — the body-axes angular velocity per unit q̇_j."""
-    cols = []
-    for j in range(q.size1()):
-        W = ca.mtimes(R.T, ca.jacobian(ca.vec(R), q[j]).reshape((3, 3)))
-        cols.append(ca.vertcat(W[2, 1], W[0, 2], W[1, 0]))
-    return ca.horzcat(*cols)
-
-
-def chain_kinematics(lk, qi, R_S=None):
-    """Plain forward kinematics of one linkage (no velocities).
-
-    Parameters
-    ----------
-    lk : params.Linkage
-    qi : SX, 6 × 1
-        The linkage's angles, reference order.
-
-    Returns
-    -------
-    dict
-        DCMs ``R_S``, ``R_R`` … ``R_F`` (columns: unit vectors in S) and positions (in S)
-        ``O``, ``A2``, ``Po``, ``F1``, ``Ao``, ``A3``, ``Fo``.
-    """
-    R = {"S": ca.SX(lk.R_S_Si)}
-    for child, parent, axis, j, sign in CHAIN:
-        R[child] = ca.mtimes(R[parent], kane.rot(axis, sign * qi[j]))
-    R["F"] = ca.mtimes(R["Fi"], ca.SX(lk.flotor_dcm.T))
-    O = ca.SX(lk.lower_stinger.reshape(3, 1))
-
-    def at(frame, base, v):
-        return base + ca.mtimes(R[frame], ca.SX(np.asarray(v).reshape(3, 1)))
-
-    A2 = at("P", O, lk.upper_stinger)
-    F1 = at("A", A2, lk.cross_flexure)
-    pts = dict(O=O, A2=A2, Po=at("P", O, lk.pushrod_com), F1=F1, Ao=at("A", A2, lk.arm_com),
-               A3=at("A", A2, lk.coil_point), Fo=at("Fi", F1, lk.flotor_com))
-    return {**{"R_" + k: v for k, v in R.items()}, **pts}
-
-
-def chain_inverse(lk, p_Fo: ca.SX, R_F: ca.SX, branch: float):
-    """Closed-form inverse kinematics of one linkage.
-
-    Given the flotor pose (mass centre ``p_Fo`` and DCM ``R_F``, in S), the cross flexure F1
-    and its axis are known; the arm turns about that axis by Q1 until the upper stinger is
-    one pushrod length from O (``a cos Q1 + b sin Q1 = c``, two roots; ``branch`` ±1 picks
-    the one continuous from home); the pushrod then points at the upper stinger, which fixes
-    Q2, Q3 (upper stinger) and, through the 3-2-1 sequence, Q4, Q5, Q6 (lower stinger).
-
-    Returns
-    -------
-    q : SX, 6 × 1
-    reach : SX scalar
-        ``c / √(a² + b²)``: |reach| < 1 reachable, = 1 at the singular (fully extended or
-        folded) configuration; the angles are clipped there instead of becoming NaN.
-    transmission : SX scalar
-        ``P2 · A2 = cos Q2 cos Q3``, the cosine of the angle between the pushrod and the
-        direction in which the arm swings about the cross flexure: 1 at home, 0 where the
-        chain Jacobian is singular (the pushrod in the plane of the arm and the flexure axis,
-        collinear with the arm when Q2 = 0: fully extended, reach → +1, or folded, −1).
-    length : SX scalar
-        |O F1|, the linkage's stator-to-flotor span, ft.
-    """
-    R_Fi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
-    F1 = p_Fo - ca.mtimes(R_Fi, ca.SX(lk.flotor_com.reshape(3, 1)))
-    w = ca.mtimes(R_Fi.T, F1 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→F1, F_i axes
-    c1, c2, c3 = (float(x) for x in lk.cross_flexure)
-    Lp = lk.pushrod_length
-    # A2 = F1 − A c, A = F_i rot3(Q1);  |w − rot3(Q1) c|² = Lp²
-    a = w[0] * c1 + w[1] * c2
-    b = w[1] * c1 - w[0] * c2
-    rhs = 0.5 * (ca.dot(w, w) + c1 * c1 + c2 * c2 + c3 * c3 - Lp * Lp) - w[2] * c3
-    rho = ca.sqrt(a * a + b * b)
-    reach = rhs / rho
-    q1 = ca.atan2(b, a) + branch * ca.acos(ca.fmin(1.0, ca.fmax(-1.0, reach)))
-    q1 = ca.atan2(ca.sin(q1), ca.cos(q1))
-    R_A = ca.mtimes(R_Fi, kane.rot(3, q1))
-    A2 = F1 - ca.mtimes(R_A, ca.SX(lk.cross_flexure.reshape(3, 1)))
-    d = ca.mtimes(R_A.T, A2 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→A2, A axes
-    # rot3(−Q3) rot1(−Q2) (0, Lp, 0) = (Lp cQ2 sQ3, Lp cQ2 cQ3, −Lp sQ2) = d
-    q2 = ca.atan2(-d[2], ca.sqrt(d[0] * d[0] + d[1] * d[1]))
-    q3 = ca.atan2(d[0], d[1])
-    R_P = ca.mtimes([R_A, kane.rot(3, -q3), kane.rot(1, -q2)])
-    M = ca.mtimes(ca.SX(lk.R_S_Si).T, R_P)  # = rot3(Q4) rot2(Q5) rot1(Q6)
-    q4 = ca.atan2(M[1, 0], M[0, 0])
-    q5 = ca.atan2(-M[2, 0], ca.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2))
-    q6 = ca.atan2(M[2, 1], M[2, 2])
-    transmission = ca.cos(q2) * ca.cos(q3)  # P2 · A2: 1 at home, 0 when singular
-    return ca.vertcat(q1, q2, q3, q4, q5, q6), reach, transmission, ca.norm_2(w)
-
-
-def _home_branch(lk, p0, R0) -> float:
-    """Pick the inverse-kinematics root that gives Q1 = 0 at home."""
-    for branch in (1.0, -1.0):
-        q = chain_inverse(lk, ca.SX(p0.reshape(3, 1)), ca.SX(R0), branch)[0]
-        if abs(float(ca.evalf(q[0]))) < 1e-6:
-            return branch
-    raise ValueError(f"actuator {lk.index}: no inverse-kinematics root passes through home")
+#: Names of the plant's input vector (:func:`aris_ctrl.conventions.plant_input_names`).
+INPUT_NAMES = plant_input_names
 
 
 @dataclass
@@ -328,7 +208,7 @@ class ArisPlant:
 def _flotor_twist_map(R_H: np.ndarray, R_F: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
     """Jacobian (6 × len(q)) of the flotor twist [v in H axes; ω in F axes] wrt q̇."""
     Jv = ca.mtimes(ca.SX(R_H.T), ca.jacobian(p, q))
-    return ca.vertcat(Jv, _vee_jacobian(R_F, q))
+    return ca.vertcat(Jv, vee_jacobian(R_F, q))
 
 
 def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.ndarray,
@@ -339,15 +219,6 @@ def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.nd
     RH = ca.SX(R_H)
     ks.force(P, (1 - d_frame) * F.express(f_d) + d_frame * ca.mtimes(RH, f_d))
     ks.torque(F, (1 - d_frame) * F.express(t_d) + d_frame * ca.mtimes(RH, t_d))
-
-
-def _pose_kinematics(x: ca.SX, R_H: np.ndarray, p0: np.ndarray):
-    """Flotor mass centre (S), DCM, and ẋ's kinematic half from the 12-state."""
-    r, th, v, w = x[0:3], x[3:6], x[6:9], x[9:12]
-    E = _vee_jacobian(euler123(th), th)  # ω_F = E θ̇
-    R_F = ca.mtimes(ca.SX(R_H), euler123(th))
-    p = ca.SX(p0.reshape(3, 1)) + ca.mtimes(ca.SX(R_H), r)
-    return p, R_F, ca.vertcat(v, ca.solve(E, w))
 
 
 def build_plant(model: Model) -> ArisPlant:
@@ -437,8 +308,8 @@ def build_plant(model: Model) -> ArisPlant:
 
     # simulation state → angles (closed-form inverse kinematics) → dynamics
     x = ca.SX.sym("x", 12)
-    p_x, R_x, kin = _pose_kinematics(x, R_H, p0)
-    inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
+    p_x, R_x, kin = pose_kinematics(x, R_H, p0)
+    inv = [chain_inverse(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
     q_x = ca.vertcat(*[v[0] for v in inv])
     reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
     M_x, f_x = dynamics(q_x, x[6:12], *params)
@@ -521,7 +392,7 @@ def build_truth(model: Model) -> TruthModel:
     d_frame = ca.SX.sym("d_frame")
     pose, u = x[0:6], x[6:12]
     ks = kane.KaneSystem(pose, u)
-    p, R_F, kin = _pose_kinematics(x, R_H, p0)
+    p, R_F, kin = pose_kinematics(x, R_H, p0)
     ks.kinematic_equations(kin)
     RH = ca.SX(R_H)
     ks.base_motion(acc_origin=ca.mtimes(RH, w_in[6:9]), alpha=ca.mtimes(RH, w_in[9:12]))

@@ -57,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..conventions import INTERNAL_UNITS, JOINT_NAMES
 from ..errors import ModelFileError, ModelFileWarning
 
 __all__ = [
@@ -71,19 +72,6 @@ __all__ = [
     "INTERNAL_UNITS",
     "UNIT_FACTORS",
 ]
-
-#: Names of the six joint angles of a linkage, in the reference's Q(1+6n)…Q(6+6n) order.
-JOINT_NAMES = (
-    "cross_flexure",
-    "upper_stinger_1",
-    "upper_stinger_3",
-    "lower_stinger_3",
-    "lower_stinger_2",
-    "lower_stinger_1",
-)
-
-#: Internal unit system (the reference's).
-INTERNAL_UNITS = {"length": "ft", "mass": "slug", "force": "lbf", "time": "s", "angle": "rad"}
 
 #: Units a model file may declare, with the factor that converts one of them to internal units.
 UNIT_FACTORS = {
@@ -315,7 +303,7 @@ class Model:
         R_S_F : ndarray, shape (3, 3)
             Columns: the flotor's unit vectors in S.
         """
-        return _home_through(self.linkages[0])
+        return home_through(self.linkages[0])
 
     def with_stiffness(self, stiffness, damping=None) -> Model:
         """A copy with every joint's stiffness (lbf·ft/rad) replaced.
@@ -457,7 +445,7 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
-def _home_through(lk: Linkage) -> tuple[np.ndarray, np.ndarray]:
+def home_through(lk: Linkage) -> tuple[np.ndarray, np.ndarray]:
     """Flotor pose when every joint angle of ``lk`` is zero (all chain frames equal S_i)."""
     R_Si = lk.R_S_Si
     r = lk.upper_stinger + lk.cross_flexure + lk.flotor_com  # all in S_i at home
@@ -977,7 +965,7 @@ def _check_closure(rd: _Reader, model: Model):
     """Every chain must give one and the same flotor pose when all 48 angles are zero."""
     p0, R0 = model.home_pose()
     for lk in model.linkages[1:]:
-        p, R = _home_through(lk)
+        p, R = home_through(lk)
         dp = float(np.linalg.norm(p - p0))
         dR = float(np.abs(R - R0).max())
         if dp <= CLOSURE_TOL and dR <= CLOSURE_TOL:

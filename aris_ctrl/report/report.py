@@ -7,15 +7,16 @@ which replaces the target only when complete (and only with ``force`` if it exis
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "ReportExistsError", "failed_checks", "plot_transmissibility"]
-
+from ..conventions import PASS_THROUGH_DB
 from ..errors import ArisError
+from ..files import atomic_dir
+
+__all__ = ["write_report", "ReportExistsError", "failed_checks", "plot_transmissibility",
+           "summary_markdown", "isolation_targets"]
 
 
 class ReportExistsError(ArisError):
@@ -43,7 +44,6 @@ def isolation_targets(merits: dict) -> list[dict]:
     """The isolation targets, per frequency and axis: the value judged (nonlinear loop when
     validated, else the linear prediction of the sampled loop), the limit and the verdict;
     plus the quasi-static pass-through (linear, sampled loop)."""
-    from ..io.gains import PASS_THROUGH_DB
 
     lin = merits["transmissibility_linear_db"]
     nonlin = _nonlinear(merits)
@@ -148,14 +148,12 @@ def plot_transmissibility(merits: dict, path=None):
 
 def write_report(report, out_dir, force: bool = False) -> Path:
     """Write ``out_dir`` (PNG plots, ``summary.md``, ``merits.json``) for a
-    :class:`aris_ctrl.io.gains.DesignReport`."""
+    :class:`aris_ctrl.design.job.DesignReport`."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
     merits = report.figures_of_merit()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}-"))
-    try:
+    with atomic_dir(out_dir) as tmp:
         plot_transmissibility(merits, tmp / "transmissibility.png")
         pngs = ["transmissibility.png"]
         if report.requirement is not None:
@@ -164,17 +162,11 @@ def write_report(report, out_dir, force: bool = False) -> Path:
             plot_requirement(report.requirement, tmp / "requirement.png")
             pngs.append("requirement.png")
         (tmp / "merits.json").write_text(json.dumps(merits, indent=1))
-        (tmp / "summary.md").write_text(_summary(merits, pngs))
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        (tmp / "summary.md").write_text(summary_markdown(merits, pngs))
     return out_dir
 
 
-def _summary(m: dict, pngs: list[str]) -> str:
+def summary_markdown(m: dict, pngs: list[str]) -> str:
     lines = [f"# Design report: {m['name']}", "",
              f"Method **{m['method']}**; γ claimed {_fmt(m.get('gamma_claimed'), 4)}, "
              f"closed-loop norm "

@@ -1,0 +1,243 @@
+"""The whole design job on one design file: :func:`run_design` and its :class:`DesignReport`.
+
+Model → plant → linearization → design plant → synthesis (and the ``compare`` methods) →
+discretization and the sampled loop's stability → linear transmissibility and stability
+margins → nonlinear validation and the ISS requirement → gain files
+(:mod:`aris_ctrl.io.gains`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from ..analysis.linearize import linearize
+from ..conventions import AXES, PASS_THROUGH_HZ
+from ..errors import ArisError
+from ..files import jsonable
+from ..io.gains import GainFileExistsError, gain_file_paths, versions, write_gain_files
+from ..mechanics.plant import build_plant
+from . import synthesis as syn
+from .loop import discretize, stability_margins
+from .methods import method_options, output_feedback_methods
+from .spec import DesignSpec, design_model, design_plant, load_design
+
+__all__ = ["DesignReport", "run_design"]
+
+
+@dataclass
+class DesignReport:
+    """Everything :func:`run_design` produced, with the figures of merit.
+
+    Attributes
+    ----------
+    spec : DesignSpec
+    design_plant : DesignPlant
+    result : SynthesisResult
+    controller, controller_d : control.StateSpace
+        The physical controller (measurements → coil currents, A), continuous and sampled.
+    transmissibility : dict
+        ``{"freqs_hz", "axes", "continuous", "discrete", "pass_through_hz",
+        "pass_through_db"}``: the linear loop's stator-to-flotor transmissibility, dB
+        (rows: frequencies, columns: :data:`~aris_ctrl.conventions.AXES`).
+    margins : dict
+        :func:`aris_ctrl.design.loop.stability_margins` and the sampled loop's spectral
+        radius.
+    validation, requirement : optional
+        The nonlinear validation and the ISS requirement check (when run).
+    comparisons : dict
+        Method → SynthesisResult of the design's ``compare`` methods that succeeded.
+    files : list of Path
+        The gain files written.
+    times : dict
+        Wall time of each stage, s.
+    """
+
+    spec: object
+    design_plant: object
+    result: object
+    controller: ct.StateSpace  # physical, continuous
+    controller_d: ct.StateSpace  # physical, discrete
+    transmissibility: dict  # {"freqs_hz", "continuous", "discrete"} linear predictions (dB)
+    margins: dict
+    validation: object | None = None
+    requirement: object | None = None
+    comparisons: dict = field(default_factory=dict)
+    files: list = field(default_factory=list)
+    times: dict = field(default_factory=dict)
+
+    def figures_of_merit(self) -> dict:
+        out = {"name": self.spec.name, "method": self.spec.method,
+               **self.result.summary(), "transmissibility_linear_db": self.transmissibility,
+               "margins": self.margins, "times_s": self.times,
+               "comparisons": {k: v.summary() for k, v in self.comparisons.items()},
+               "files": [str(f) for f in self.files]}
+        if self.validation is not None:
+            out["validation"] = self.validation.summary()
+        if self.requirement is not None:
+            out["requirement"] = self.requirement.summary()
+        return jsonable(out)
+
+
+def run_design(design, out_dir=None, force: bool = False, validate: bool | None = None,
+               plant=None, progress=None) -> DesignReport:
+    """Do the whole job for one design file.
+
+    Load the model (with the design's stiffness and umbilicals), build and linearize the
+    nonlinear plant, assemble the design plant, synthesize, discretize at the design's
+    sample rate, compute the linear transmissibility and the stability margins, validate on
+    the nonlinear plant (unless ``validate`` is false or the design disables it), check the
+    ISS requirement, and write the gain files ``out_dir/NAME.{npz,mat,json}`` (default
+    ``designs/out`` beside the design file).
+
+    Parameters
+    ----------
+    design : path or DesignSpec
+        The design file, or one already parsed (:func:`~aris_ctrl.design.spec.load_design`).
+    out_dir : path, optional
+    force : bool
+        Overwrite existing gain files.
+    validate : bool, optional
+        Override the design file's ``[validation] enabled``.
+    plant : ArisPlant, optional
+        A plant already built for the same model file (saves ~1 s).
+    progress : callable, optional
+        ``progress(label)`` after each validation run (see
+        :func:`aris_ctrl.design.validate.validate_design`).
+
+    Returns
+    -------
+    DesignReport
+    """
+    times = {}
+    t0 = time.perf_counter()
+    spec = design if isinstance(design, DesignSpec) else load_design(design)
+    out_dir = Path(out_dir) if out_dir is not None else spec.path.parent / "out"
+    if not force and any(t.exists() for t in gain_file_paths(out_dir, spec.name)):
+        raise GainFileExistsError(f"gain file(s) exist in {out_dir} for {spec.name} (use "
+                                  "force to overwrite)")
+    model, plant, G = _model_and_linearization(spec, plant)
+    times["model_and_linearization"] = time.perf_counter() - t0
+    info = {"model": str(model.path), "model_sha256": model.sha256,
+            "stiffness": spec.stiffness, "variant": model.variant,
+            "umbilicals": len(model.umbilicals)}
+    dp = design_plant(spec, G, model, info=info)
+    t1 = time.perf_counter()
+    res, comparisons = _synthesize(spec, dp)
+    times["synthesis"] = time.perf_counter() - t1
+    Kc = dp.to_physical(res.controller, name=f"{spec.name}_continuous")
+    Kd, rho = _sampled(spec, dp, Kc)
+    trans = _transmissibility(spec, dp, Kc, Kd)
+    margins = stability_margins(dp, Kd)
+    margins["sampled_spectral_radius"] = rho
+    report = DesignReport(spec=spec, design_plant=dp, result=res, controller=Kc,
+                          controller_d=Kd, transmissibility=trans, margins=margins,
+                          comparisons=comparisons, times=times)
+    if spec.validation.enabled if validate is None else validate:
+        t2 = time.perf_counter()
+        _validate(report, plant, model, progress)
+        times["validation"] = time.perf_counter() - t2
+    Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
+                     outputs=list(dp.command_names))
+    report.files = write_gain_files(out_dir, spec.name, Kd_named,
+                                    _provenance(report, model), force=force)
+    times["total"] = time.perf_counter() - t0
+    return report
+
+
+# --------------------------------------------------------------------------- the stages
+def _model_and_linearization(spec: DesignSpec, plant):
+    """The design's model, its plant (``plant`` when it is for the same model) and the
+    linearization at home with the model's joint stiffness and damping."""
+    model = design_model(spec)
+    if plant is None or plant.model.sha256 != model.sha256 or (
+            len(plant.model.umbilicals) != len(model.umbilicals)):
+        plant = build_plant(model)
+    k = np.concatenate([lk.stiffness for lk in model.linkages])
+    c = np.concatenate([lk.damping for lk in model.linkages])
+    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+    return model, plant, G
+
+
+def _synthesize(spec: DesignSpec, dp):
+    """The design's method (an output-feedback one) and its ``compare`` methods (those
+    that fail are left out)."""
+    res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis,
+                                                           spec.path))
+    if res.state_feedback:
+        raise ArisError(f"{spec.path}: method {spec.method!r} gives a state-feedback gain; a "
+                        "gain file needs an output-feedback method ("
+                        + ", ".join(output_feedback_methods()) + ")")
+    comparisons = {}
+    for m in spec.compare:
+        if m == spec.method:
+            continue
+        try:
+            comparisons[m] = syn.synthesize(dp, m, **method_options(m, spec.synthesis,
+                                                                    spec.path))
+        except ArisError:
+            continue
+    return res, comparisons
+
+
+def _sampled(spec: DesignSpec, dp, Kc):
+    """The controller sampled at the design's rate, and the sampled loop's spectral radius
+    (an error unless < 1)."""
+    Kd = discretize(Kc, spec.sample_time, spec.discretization)
+    rho = float(np.abs(np.linalg.eigvals(dp.closed_loop(Kd).A)).max())
+    if not rho < 1:
+        raise ArisError(f"{spec.path}: the controller sampled at {spec.sample_rate_hz:g} Hz "
+                        f"does not stabilise the sampled loop (spectral radius {rho:.4g}); "
+                        "lower the loop bandwidth (effort weight) or raise the sample rate")
+    return Kd, rho
+
+
+def _transmissibility(spec: DesignSpec, dp, Kc, Kd) -> dict:
+    """The linear loop's transmissibility (dB) at the validation frequencies, continuous
+    and sampled, and the sampled one at the pass-through check frequency."""
+    freqs = list(spec.validation.frequencies_hz)
+    return {"freqs_hz": freqs, "axes": list(AXES),
+            "continuous": (20 * np.log10(dp.transmissibility(Kc, freqs))).tolist(),
+            "discrete": (20 * np.log10(dp.transmissibility(Kd, freqs))).tolist(),
+            "pass_through_hz": PASS_THROUGH_HZ,
+            "pass_through_db": (20 * np.log10(dp.transmissibility(Kd, [PASS_THROUGH_HZ])[0])
+                                ).tolist()}
+
+
+def _validate(report: DesignReport, plant, model, progress) -> None:
+    """The nonlinear validation and, on its broadband run, the ISS requirement."""
+    from .requirements import check_requirement
+    from .validate import validate_design
+
+    k = np.concatenate([lk.stiffness for lk in model.linkages])
+    c = np.concatenate([lk.damping for lk in model.linkages])
+    report.validation = validate_design(plant, report.design_plant, report.controller,
+                                        report.controller_d, report.spec, stiffness=k,
+                                        damping=c, progress=progress)
+    bb = report.validation.broadband
+    if bb is not None:
+        report.requirement = check_requirement(bb.t, bb.flotor_acc)
+
+
+def _provenance(report: DesignReport, model) -> dict:
+    """What a gain file records about where its controller came from."""
+    spec, res = report.spec, report.result
+    prov = {"design": spec.name, "design_file": str(spec.path), "design_sha256": spec.sha256,
+            "model_file": str(model.path), "model_sha256": model.sha256,
+            "stiffness": spec.stiffness, "method": spec.method,
+            "gamma_claimed": res.gamma, "norm_achieved": res.norm, "norm_type": res.norm_type,
+            "hinf_achieved": res.hinf, "sample_rate_hz": spec.sample_rate_hz,
+            "discretization": spec.discretization, "margins": report.margins,
+            "transmissibility_linear_db": report.transmissibility, "versions": versions(),
+            "units": {"inputs": "ft/s^2 (accelerometer heads, F axes), ft (gaps)",
+                      "outputs": "A (coil current commands)"},
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    if report.validation is not None:
+        prov["validation"] = report.validation.summary()
+    if report.requirement is not None:
+        prov["requirement"] = report.requirement.summary()
+    return prov

@@ -1,0 +1,126 @@
+"""The synthesis methods a design file may name: their names, options and defaults, once.
+
+:data:`REGISTRY` is the one list: :mod:`aris_ctrl.design.spec` checks a design file's
+``method``, ``compare`` and ``[synthesis]`` keys against it, :func:`method_options` picks
+one method's options out of the ``[synthesis]`` table, and
+:func:`aris_ctrl.design.synthesis.synthesize` dispatches on its names (each is the name of
+the function in :mod:`aris_ctrl.design.synthesis`; the defaults are those functions'
+keyword defaults, which a test checks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import DesignFileError
+
+__all__ = ["Option", "Method", "REGISTRY", "METHOD_NAMES", "DESIGN_OPTIONS",
+           "SYNTHESIS_KEYS", "output_feedback_methods", "method_options"]
+
+
+@dataclass(frozen=True)
+class Option:
+    """One ``[synthesis]`` key.
+
+    Attributes
+    ----------
+    name : str
+    kind : {"number", "boolean"}
+    default : float or bool
+    minimum : float, optional
+        Smallest allowed value (numbers).
+    positive : bool
+        Numbers must be > 0.
+    doc : str
+    """
+
+    name: str
+    kind: str
+    default: float | bool
+    minimum: float | None = None
+    positive: bool = False
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Method:
+    """A synthesis method: its name (the function in :mod:`aris_ctrl.design.synthesis`),
+    whether it gives an output-feedback controller (a gain file needs one), its options."""
+
+    name: str
+    output_feedback: bool
+    options: tuple[Option, ...] = ()
+    doc: str = ""
+
+
+_TIME_LIMIT = Option("time_limit", "number", 600.0, positive=True,
+                     doc="solver time limit, s (LMI methods)")
+
+#: The methods, in the order the documentation lists them.
+REGISTRY: dict[str, Method] = {m.name: m for m in (
+    Method("lqr", False, doc="LQR state feedback on the design plant's weights"),
+    Method("lqg", True, doc="LQR + Kalman filter (separation principle)"),
+    Method("h2", True, doc="H2 output feedback (Riccati)"),
+    Method("hinf", True, (
+        Option("suboptimality", "number", 1.0, minimum=1.0,
+               doc="the central controller at this multiple of the optimal γ (≥ 1)"),),
+        doc="H∞ output feedback, Riccati γ-iteration (slycot sb10ad)"),
+    Method("hinf_lmi", True, (
+        Option("strictly_proper", "boolean", False, doc="force D_K = 0"),
+        Option("coupling_margin", "number", 1e-2, positive=True,
+               doc="[[X, I], [I, Y]] ⪰ margin·I"),
+        _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
+    Method("hinf_lmi_state", False, (_TIME_LIMIT,),
+           doc="H∞ state feedback by the bounded-real lemma"),
+)}
+
+#: The method names.
+METHOD_NAMES = tuple(REGISTRY)
+
+#: ``[synthesis]`` keys that belong to the design plant, not to a method.
+DESIGN_OPTIONS = (
+    Option("delay_samples", "number", 1.0, minimum=0.0,
+           doc="the digital loop's delay in sample periods (a Padé model in the plant)"),
+)
+
+#: Every key a ``[synthesis]`` table may hold: name → :class:`Option`.
+SYNTHESIS_KEYS: dict[str, Option] = {
+    **{o.name: o for m in REGISTRY.values() for o in m.options},
+    **{o.name: o for o in DESIGN_OPTIONS},
+}
+
+
+def output_feedback_methods() -> tuple:
+    """Names of the methods that give an output-feedback controller."""
+    return tuple(n for n, m in REGISTRY.items() if m.output_feedback)
+
+
+def method_options(method: str, synthesis: dict, path=None) -> dict:
+    """The options of ``method`` found in a ``[synthesis]`` table.
+
+    Keys of other methods (a design file's ``compare`` methods share the table) and of the
+    design plant (:data:`DESIGN_OPTIONS`) are left out; any other key is an error.
+
+    Parameters
+    ----------
+    method : str
+        A name of :data:`REGISTRY`.
+    synthesis : dict
+        The ``[synthesis]`` table (``DesignSpec.synthesis``).
+    path : path-like, optional
+        The design file, for the error message.
+
+    Raises
+    ------
+    DesignFileError
+        For an unknown method or a key that no method and not the design plant takes.
+    """
+    if method not in REGISTRY:
+        raise DesignFileError(path or "<design>", "design", "method",
+                              f"one of {', '.join(METHOD_NAMES)}, got {method!r}")
+    for key in synthesis:
+        if key not in SYNTHESIS_KEYS:
+            raise DesignFileError(path or "<design>", "synthesis", key,
+                                  f"a known option ({', '.join(sorted(SYNTHESIS_KEYS))})")
+    own = {o.name for o in REGISTRY[method].options}
+    return {k: v for k, v in synthesis.items() if k in own}
