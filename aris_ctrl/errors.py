@@ -10,13 +10,27 @@ class ArisError(Exception):
     """Base class of every error raised by aris-ctrl."""
 
 
-class ModelFileError(ArisError, ValueError):
-    """A model file is malformed: names the file, the table, the key and what was expected."""
+class FileContentError(ArisError, ValueError):
+    """A model or design file is malformed: names the file, the table, the key and what
+    was expected (``FILE: [TABLE] key 'KEY': EXPECTED``).
+
+    Attributes
+    ----------
+    path : str
+    table : str or None
+        The table (``actuator.2``, ``weights.effort``); None at the top level.
+    key : str
+    expected : str
+    """
 
     def __init__(self, path, table, key, expected):
         self.path, self.table, self.key, self.expected = str(path), table, key, expected
         where = f"[{table}]" if table else "top level"
         super().__init__(f"{self.path}: {where} key '{key}': {expected}")
+
+
+class ModelFileError(FileContentError):
+    """A model file is malformed: names the file, the table, the key and what was expected."""
 
 
 class ModelFileWarning(UserWarning):
@@ -31,13 +45,8 @@ class SingularConfigurationError(ArisError):
     """A configuration at which a linkage Jacobian is singular was requested."""
 
 
-class DesignFileError(ArisError, ValueError):
+class DesignFileError(FileContentError):
     """A design file is malformed: names the file, the table, the key and what was expected."""
-
-    def __init__(self, path, table, key, expected):
-        self.path, self.table, self.key, self.expected = str(path), table, key, expected
-        where = f"[{table}]" if table else "top level"
-        super().__init__(f"{self.path}: {where} key '{key}': {expected}")
 
 
 class SynthesisError(ArisError):

@@ -15,7 +15,7 @@ import numpy as np
 
 from aris_ctrl.analysis.simulate import Signal, simulate
 from aris_ctrl.mechanics.plant import build_plant
-from aris_ctrl.model.data import load_model
+from aris_ctrl.model.reader import load_model
 
 
 def _median(fn, repeat):

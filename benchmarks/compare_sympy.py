@@ -71,7 +71,7 @@ def _emit(**kw) -> None:
 
 
 def _model(n: int, path=None):
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reference's DCM repairs: reported by `info`

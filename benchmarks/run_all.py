@@ -86,7 +86,7 @@ N_ACT = 8
 def _load(variant=None, umbilicals=True):
     import dataclasses
 
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

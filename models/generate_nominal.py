@@ -118,7 +118,7 @@ def fig2_singular_times(Gs):
     from aris_ctrl.analysis.simulate import Signal, simulate_truth
     from aris_ctrl.mechanics.linkage import chain_inverse, home_branch, pose_kinematics
     from aris_ctrl.mechanics.plant import build_truth
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "candidates.toml"

@@ -23,7 +23,7 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 
-from aris_ctrl.model.data import load_model
+from aris_ctrl.model.reader import load_model
 from aris_ctrl.mechanics.plant import build_plant, build_truth
 from aris_ctrl.analysis.simulate import Signal, initial_state, simulate, simulate_truth
 

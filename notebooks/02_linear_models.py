@@ -22,7 +22,7 @@ import control as ct
 import numpy as np
 
 from aris_ctrl.analysis.linearize import linearize
-from aris_ctrl.model.data import load_model
+from aris_ctrl.model.reader import load_model
 from aris_ctrl.mechanics.plant import build_plant
 
 with warnings.catch_warnings():

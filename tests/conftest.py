@@ -18,7 +18,7 @@ os.environ.setdefault("ARIS_CTRL_COMPILE", "0")
 
 
 def _quiet_load(*args, **kwargs):
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reference's DCM repairs are tested elsewhere

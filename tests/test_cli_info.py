@@ -15,7 +15,7 @@ import aris_ctrl
 from aris_ctrl import cli
 from aris_ctrl.cli import main
 from aris_ctrl.errors import ModelFileError, SynthesisError
-from aris_ctrl.model.data import nominal_model_path
+from aris_ctrl.model.reader import nominal_model_path
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -12,14 +12,10 @@ import warnings
 import numpy as np
 import pytest
 
+from aris_ctrl.conventions import INTERNAL_UNITS, JOINT_NAMES
 from aris_ctrl.errors import ModelFileError, ModelFileWarning
-from aris_ctrl.model.data import (
-    INTERNAL_UNITS,
-    JOINT_NAMES,
-    Model,
-    load_model,
-    nominal_model_path,
-)
+from aris_ctrl.model.data import Model
+from aris_ctrl.model.reader import load_model, nominal_model_path
 
 NOMINAL = nominal_model_path().read_text()
 

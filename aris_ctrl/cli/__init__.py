@@ -134,7 +134,7 @@ def model_from_args(args):
     ``aris-design: warning: …``; errors propagate to :func:`main`.
     """
     from ..errors import ModelFileWarning
-    from ..model.data import load_model
+    from ..model.reader import load_model
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ModelFileWarning)

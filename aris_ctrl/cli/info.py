@@ -47,7 +47,7 @@ def _vec(v) -> str:
 
 def _per_joint(values: np.ndarray, unit: str) -> list[str]:
     """Lines describing a (n_actuators, 6) array of joint values."""
-    from ..model.data import JOINT_NAMES
+    from ..conventions import JOINT_NAMES
 
     if np.all(values == values.flat[0]):
         return [f"{_num(values.flat[0])} {unit} at every joint of every linkage"]
@@ -62,7 +62,7 @@ def _per_joint(values: np.ndarray, unit: str) -> list[str]:
 
 def summary(model) -> str:
     """A human-readable summary of ``model`` (a :class:`~aris_ctrl.model.data.Model`)."""
-    from ..model.data import INTERNAL_UNITS
+    from ..conventions import INTERNAL_UNITS
 
     n = model.n_actuators
     lines: list[str] = []

@@ -42,13 +42,12 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
 from __future__ import annotations
 
 import hashlib
-import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..conventions import MICRO_G
 from ..errors import DesignFileError
+from ..files import TomlReader
 from .methods import DESIGN_OPTIONS, METHOD_NAMES, REGISTRY, SYNTHESIS_KEYS
 from .plant import ActuatorData, DisturbanceData, SensorData, Weights
 
@@ -109,14 +108,20 @@ def designs_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "designs"
 
 
-class _Reader:
-    def __init__(self, path: Path, doc: dict):
-        self.path, self.doc = path, doc
+class _Reader(TomlReader):
+    """Reads a design file's tables (:class:`~aris_ctrl.files.TomlReader`) and raises
+    DesignFileError with the location."""
 
-    def fail(self, table, key, expected):
-        raise DesignFileError(self.path, table, key, expected)
+    error = DesignFileError
+    kind = "design file"
 
-    def table(self, name, allowed, required=False) -> dict:
+    def __init__(self, path: Path, doc: dict | None = None):
+        super().__init__(path)
+        self.doc = doc or {}
+
+    def section(self, name, allowed, required=False) -> dict:
+        """The (dotted) table ``[name]`` with only the keys ``allowed`` (``[weights]``
+        holds sub-tables only); {} when absent and not ``required``."""
         parts = name.split(".")
         tab = self.doc
         for p in parts:
@@ -128,61 +133,17 @@ class _Reader:
             tab = tab[p]
             if not isinstance(tab, dict):
                 self.fail(None, name, f"a table, got {type(tab).__name__}")
-        for k in tab:
-            if isinstance(tab[k], dict) and name == "weights":
-                continue
-            if k not in allowed:
-                self.fail(name, k, f"a known key ({', '.join(sorted(allowed))})")
+        self.check_keys({k: v for k, v in tab.items()
+                         if not (isinstance(v, dict) and name == "weights")}, name,
+                        optional=allowed)
         return tab
-
-    def number(self, tab, table, key, default=None, *, positive=False, nonneg=False,
-               integer=False, allow_inf=False):
-        if key not in tab:
-            if default is None:
-                self.fail(table, key, "a number (missing)")
-            return default
-        v = tab[key]
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            self.fail(table, key, f"a number, got {v!r}")
-        v = float(v)
-        if math.isnan(v) or (math.isinf(v) and not allow_inf):
-            self.fail(table, key, f"a finite number, got {v!r}")
-        if positive and not v > 0:
-            self.fail(table, key, f"a positive number, got {v!r}")
-        if nonneg and v < 0:
-            self.fail(table, key, f"a non-negative number, got {v!r}")
-        if integer:
-            if v != int(v):
-                self.fail(table, key, f"an integer, got {v!r}")
-            return int(v)
-        return v
-
-    def string(self, tab, table, key, default=None, choices=None):
-        if key not in tab:
-            if default is None:
-                self.fail(table, key, "a string (missing)")
-            return default
-        v = tab[key]
-        if not isinstance(v, str):
-            self.fail(table, key, f"a string, got {v!r}")
-        if choices is not None and v not in choices:
-            self.fail(table, key, f"one of {', '.join(choices)}, got {v!r}")
-        return v
-
-    def boolean(self, tab, table, key, default):
-        if key not in tab:
-            return default
-        v = tab[key]
-        if not isinstance(v, bool):
-            self.fail(table, key, f"true or false, got {v!r}")
-        return v
 
 
 def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
     """``[synthesis]``: the options of the design's methods (:mod:`.methods`) and the
     design plant's ``delay_samples``; an option of none of the design's methods is an
     error (it would be silently unused)."""
-    sy = rd.table("synthesis", set(SYNTHESIS_KEYS))
+    sy = rd.section("synthesis", set(SYNTHESIS_KEYS))
     used = {method, *compare}
     synthesis = {}
     for key in sy:
@@ -212,25 +173,16 @@ def load_design(path) -> DesignSpec:
         Naming the file, the table and the key, and what was expected.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DesignFileError(path, None, "*", f"a readable design file ({exc.strerror or exc})"
-                              ) from exc
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise DesignFileError(path, None, "*", "a UTF-8 text file") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignFileError(path, None, "*", f"valid TOML ({exc})") from exc
-    rd = _Reader(path, doc)
+    rd = _Reader(path)
+    raw, rd.doc = rd.read()
+    doc = rd.doc
     top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
            "validation"}
     for k in doc:
         if k not in top:
             rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
 
-    d = rd.table("design", {"name", "description", "method", "model", "stiffness",
+    d = rd.section("design", {"name", "description", "method", "model", "stiffness",
                             "umbilicals", "sample_rate_hz", "discretization", "compare"},
                  required=True)
     method = rd.string(d, "design", "method", choices=METHODS)
@@ -251,7 +203,7 @@ def load_design(path) -> DesignSpec:
     if not isinstance(compare, list) or any(c not in METHODS for c in compare):
         rd.fail("design", "compare", f"a list of methods among {', '.join(METHODS)}")
 
-    a = rd.table("actuators", {"force_per_ampere", "bandwidth_hz", "force_limit"})
+    a = rd.section("actuators", {"force_per_ampere", "bandwidth_hz", "force_limit"})
     dflt = ActuatorData()
     act = ActuatorData(
         force_per_ampere=rd.number(a, "actuators", "force_per_ampere", dflt.force_per_ampere,
@@ -260,7 +212,7 @@ def load_design(path) -> DesignSpec:
                                positive=True),
         force_limit=rd.number(a, "actuators", "force_limit", dflt.force_limit, positive=True))
 
-    s = rd.table("sensors", {"gap_noise", "accelerometer_noise"})
+    s = rd.section("sensors", {"gap_noise", "accelerometer_noise"})
     acc_noise = ()
     if "accelerometer_noise" in s:
         acc_noise = rd.number(s, "sensors", "accelerometer_noise", positive=True)
@@ -268,7 +220,7 @@ def load_design(path) -> DesignSpec:
                       gap_noise=rd.number(s, "sensors", "gap_noise", SensorData().gap_noise,
                                           positive=True))
 
-    t = rd.table("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
+    t = rd.section("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
                                  "direct_force", "direct_torque"})
     dd = DisturbanceData()
     dist = DisturbanceData(
@@ -282,14 +234,14 @@ def load_design(path) -> DesignSpec:
         direct_torque=rd.number(t, "disturbance", "direct_torque", dd.direct_torque,
                                 positive=True))
 
-    rd.table("weights", set())
+    rd.section("weights", set())
     wd = Weights()
-    wa = rd.table("weights.acceleration", {"dc_gain", "hf_gain", "zero_hz", "order",
+    wa = rd.section("weights.acceleration", {"dc_gain", "hf_gain", "zero_hz", "order",
                                            "rolloff_hz", "rolloff_order"})
     tb = "weights.acceleration"
-    wr = rd.table("weights.rattle", {"corner_hz"})
-    we = rd.table("weights.effort", {"weight", "corner_hz", "hf_ratio"})
-    wi = rd.table("weights.input_uncertainty", {"translation", "rotation", "corner_hz"})
+    wr = rd.section("weights.rattle", {"corner_hz"})
+    we = rd.section("weights.effort", {"weight", "corner_hz", "hf_ratio"})
+    wi = rd.section("weights.input_uncertainty", {"translation", "rotation", "corner_hz"})
     ti = "weights.input_uncertainty"
     weights = Weights(
         accel_dc_gain=rd.number(wa, tb, "dc_gain", wd.accel_dc_gain, positive=True),
@@ -315,13 +267,13 @@ def load_design(path) -> DesignSpec:
     if not weights.accel_dc_gain < weights.accel_hf_gain:
         rd.fail(tb, "dc_gain", f"less than hf_gain ({weights.accel_hf_gain:g})")
 
-    lim = rd.table("limits", {"rattle_space", "force_limit"})
+    lim = rd.section("limits", {"rattle_space", "force_limit"})
     rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
     flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
 
     synthesis = _synthesis_table(rd, method, compare)
 
-    v = rd.table("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
+    v = rd.section("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
                                 "sampled", "duration_s", "seed", "spectrum",
                                 "spectrum_factor", "output_rate_hz"})
     vd = ValidationSpec()
@@ -369,7 +321,7 @@ def design_model(spec: DesignSpec):
     reports, are not repeated here)."""
     import warnings
 
-    from ..model.data import load_model
+    from ..model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

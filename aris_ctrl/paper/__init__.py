@@ -27,7 +27,8 @@ import numpy as np
 from ..analysis.simulate import Signal
 from ..errors import ArisError
 from ..mechanics.plant import ArisPlant, TruthModel, build_plant, build_truth
-from ..model.data import Model, load_model
+from ..model.data import Model
+from ..model.reader import load_model
 
 __all__ = ["FIGURE_MODULES", "REGISTRY", "FigureResult", "PaperContext", "figure",
            "run_figures", "test_input", "write_csv", "TEST_POINT"]

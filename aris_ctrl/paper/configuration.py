@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.simulate import simulate
+from ..conventions import JOINT_NAMES
 from ..mechanics.kinematics import Kinematics
-from ..model.data import JOINT_NAMES
 from . import FigureResult, PaperContext, figure, test_input, write_csv
 
 GRID = np.linspace(0.0, 10.0, 1001)
