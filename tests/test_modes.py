@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 
 from aris_ctrl.analysis import linearize as L
+from aris_ctrl.analysis.modes import mac as modes_mac
+from aris_ctrl.analysis.modes import modal_analysis, pair_modes
 from aris_ctrl.analysis.simulate import simulate
 from aris_ctrl.cli import main
 
 
 @pytest.fixture(scope="module")
 def modes(nominal_plant):
-    return L.modal_analysis(L.linearize(nominal_plant))
+    return modal_analysis(L.linearize(nominal_plant))
 
 
 def test_six_flotor_modes_lightly_damped(modes):
@@ -46,10 +48,10 @@ def test_a_mode_shape_released_at_rest_swings_at_its_frequency(nominal_plant, mo
 
 def test_modal_assurance_pairs_modes_by_shape(modes):
     swapped = modes[::-1]
-    pairs = L.pair_modes(modes, swapped)
+    pairs = pair_modes(modes, swapped)
     assert all(p[1] is m for p, m in zip(pairs, modes, strict=True))
     assert all(p[2] == pytest.approx(1) for p in pairs)
-    assert L.mac(modes[0].shape, modes[1].shape) < 0.9
+    assert modes_mac(modes[0].shape, modes[1].shape) < 0.9
 
 
 def test_cli_prints_full_and_reduced_mass_side_by_side(capsys, nominal_model):

@@ -47,6 +47,8 @@ __all__ = [
     "build_parser",
     "main",
     "add_model_arguments",
+    "add_model_option",
+    "model_path",
     "model_from_args",
     "stiffness_value",
     "error",
@@ -65,6 +67,9 @@ BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (ModelFileError, DesignFileE
                                                     SingularConfigurationError)
 
 PROG = "aris-design"
+
+#: Deprecation messages of this run, printed after its output (or its error) by :func:`main`.
+_DEPRECATED: list[str] = []
 
 
 def error(message: str) -> None:
@@ -113,10 +118,34 @@ def stiffness_value(text: str):
     return values[0] if len(values) == 1 else values
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``MODEL``, ``--variant``, ``--stiffness`` and ``--reduced-mass`` to ``parser``."""
-    parser.add_argument("model", nargs="?", default=None, metavar="MODEL",
+def add_model_option(parser: argparse.ArgumentParser, positional: bool = False) -> None:
+    """``--model FILE``: every subcommand names its model file this way.
+
+    ``positional``: also accept the old spelling, a positional ``MODEL`` (``info``, ``pose``
+    and ``rattle-space`` took one), with a deprecation message (:func:`model_path`)."""
+    parser.add_argument("--model", metavar="FILE", default=None,
                         help="model file (TOML); default: the embedded nominal model")
+    if positional:
+        parser.add_argument("model_positional", nargs="?", default=None, metavar="MODEL",
+                            help="deprecated spelling of --model FILE")
+
+
+def model_path(args):
+    """The model file of ``args`` (:func:`add_model_option`): ``--model``, or the deprecated
+    positional ``MODEL`` (with a warning on stderr); None for the embedded nominal model."""
+    old = getattr(args, "model_positional", None)
+    if old is None:
+        return args.model
+    if args.model is not None:
+        raise ModelFileError(old, None, "MODEL", "one model file: give --model FILE only")
+    _DEPRECATED.append(f"the positional MODEL is deprecated: use --model {old}")
+    return old
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--model`` (and the deprecated positional ``MODEL``), ``--variant``,
+    ``--stiffness`` and ``--reduced-mass`` to ``parser``."""
+    add_model_option(parser, positional=True)
     parser.add_argument("--variant", metavar="NAME", default=None,
                         help="apply the file's stiffness variant [variants.NAME] "
                              "(the nominal file has 'low' and 'moderate')")
@@ -138,7 +167,7 @@ def model_from_args(args):
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ModelFileWarning)
-        model = load_model(args.model, variant=args.variant, stiffness=args.stiffness,
+        model = load_model(model_path(args), variant=args.variant, stiffness=args.stiffness,
                            reduced_mass=args.reduced_mass)
     for w in caught:
         if issubclass(w.category, ModelFileWarning):
@@ -161,6 +190,15 @@ def main(argv=None) -> int:
     Never raises for a user's error: argparse errors, ``--help`` and ``--version`` return
     their exit codes instead of raising ``SystemExit``, and toolbox errors are printed.
     """
+    _DEPRECATED.clear()
+    try:
+        return _run(argv)
+    finally:
+        for message in _DEPRECATED:
+            warn(message)
+
+
+def _run(argv) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

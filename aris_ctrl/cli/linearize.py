@@ -10,7 +10,14 @@ from __future__ import annotations
 import argparse
 import time
 
-from . import EXIT_BAD_INPUT, EXIT_OK, error, model_from_args, stiffness_value
+from . import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    add_model_option,
+    error,
+    model_from_args,
+    stiffness_value,
+)
 
 __all__ = ["register", "run", "add_linear_model_arguments", "load_for_linearization",
            "parse_load", "stiffness_or_variant"]
@@ -18,8 +25,7 @@ __all__ = ["register", "run", "add_linear_model_arguments", "load_for_linearizat
 
 def add_linear_model_arguments(p: argparse.ArgumentParser, reduced_help: str | None = None):
     """``--model``, ``--stiffness``, ``--reduced-mass``, ``--no-umbilicals``."""
-    p.add_argument("--model", metavar="FILE", default=None,
-                   help="model file (TOML); default: the embedded nominal model")
+    add_model_option(p)
     p.add_argument("--stiffness", metavar="low|moderate|VALUE", default=None,
                    type=stiffness_or_variant,
                    help="joint stiffness: a variant the model file defines (the nominal file "

@@ -33,7 +33,8 @@ def register(subparsers) -> None:
 
 
 def _modes_of(model):
-    from ..analysis.linearize import linearize, modal_analysis
+    from ..analysis.linearize import linearize
+    from ..analysis.modes import modal_analysis
     from ..mechanics.plant import build_plant
 
     t0 = time.perf_counter()
@@ -51,7 +52,7 @@ def _shape(v) -> str:
 
 def modal_table(full, reduced=None) -> str:
     """The modes as text: one row per mode, the reduced-mass model's beside the full one's."""
-    from ..analysis.linearize import pair_modes
+    from ..analysis.modes import pair_modes
 
     head = (f"{'mode':>4}  {'f full (Hz)':>11}  {'zeta':>8}  {'dominant':>8}  "
             f"{'shape (full): ' + ' '.join(f'{n:>7}' for n in _POSE)}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import EXIT_BAD_INPUT, EXIT_OK, error
+from . import EXIT_BAD_INPUT, EXIT_OK, add_model_option, error
 
 __all__ = ["register", "run"]
 
@@ -16,7 +16,7 @@ def register(subparsers) -> None:
                     "With no names, every available figure.")
     p.add_argument("figures", nargs="*", metavar="FIG", help="fig1 … fig9 (default: all)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--model", default=None, help="model file (default: the nominal model)")
+    add_model_option(p)
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.set_defaults(func=run)
 
