@@ -18,7 +18,8 @@ loop at the vertices of the box: rack mass and inertia 0.7/1.3x, umbilical stiff
 damping, ``--full``: independently) 0.5/2x, coil force constant 0.9/1.1x (a scaling of the
 controller's output), extra loop delay 0/2 samples on the commands, and with ``--full`` coil
 bandwidth 0.8/1.2x and accelerometer scale 0.98/1.02x.  The perturbed plants are the
-nonlinear model rebuilt from a ``params.Model`` changed with ``dataclasses.replace`` and
+nonlinear model rebuilt from an ``aris_ctrl.model.data.Model`` changed with
+``dataclasses.replace`` and
 linearized exactly.  ``--single`` changes one factor at a time.  ``--poses`` linearizes at
 +-0.02 ft / +-0.01 rad off home (at rest, not an equilibrium: the loop's Jacobian there).
 
@@ -43,13 +44,14 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from aris_ctrl import synthesis as syn
-from aris_ctrl.cache import load_or_build
-from aris_ctrl.design_plant import build_design_plant
-from aris_ctrl.designfile import design_model, load_design
-from aris_ctrl.gains import method_options
-from aris_ctrl.linearize import linear_matrices, operating_point, output_names
-from aris_ctrl.plant import STATE_NAMES
+from aris_ctrl.analysis.linearize import linear_matrices, operating_point, output_names
+from aris_ctrl.conventions import STATE_NAMES
+from aris_ctrl.design import synthesis as syn
+from aris_ctrl.design.loop import discretize
+from aris_ctrl.design.methods import method_options
+from aris_ctrl.design.plant import build_design_plant
+from aris_ctrl.design.spec import design_model, design_plant, load_design
+from aris_ctrl.mechanics.plant_cache import load_or_build
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 ACC = ("acc_x", "acc_y", "acc_z", "alpha_x", "alpha_y", "alpha_z")
@@ -130,13 +132,11 @@ def design(path, weights_override=None, **spec_over):
         spec = dataclasses.replace(spec, **spec_over)
     model = design_model(spec)
     G = linear_model(model)
-    from aris_ctrl.designfile import design_plant
-
     dp = design_plant(spec, G, model)
     t = time.time()
     K, how = synthesize(spec, dp)
     Kc = dp.to_physical(K)
-    Kd = syn.discretize(Kc, spec.sample_time, spec.discretization)
+    Kd = discretize(Kc, spec.sample_time, spec.discretization)
     return spec, model, dp, Kc, Kd, f"{how} ({time.time() - t:.1f} s, {K.nstates} states)"
 
 

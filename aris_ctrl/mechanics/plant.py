@@ -356,12 +356,12 @@ def _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H):
     """
     RH = ca.SX(R_H)
     w_F = ca.mtimes(R_x, x[9:12])
-    al_F = ca.mtimes(R_x, ud[3:6]) + ca.mtimes(RH, al_s)
+    al_rel = ca.mtimes(R_x, ud[3:6])  # relative to the stator: α_S is in the field term only
     accel = []
     for head in model.accelerometers:
         r = ca.mtimes(R_x, ca.SX(head.position.reshape(3, 1)))
         a = (ca.mtimes(RH, ud[0:3] + a_s) + kane.cross(ca.mtimes(RH, al_s), p_x + r)
-             + kane.cross(al_F, r) + kane.cross(w_F, kane.cross(w_F, r)))
+             + kane.cross(al_rel, r) + kane.cross(w_F, kane.cross(w_F, r)))
         accel.append(ca.mtimes(R_x.T, a))
     A3 = ca.Function("A3", [q], [ca.horzcat(*[f["A3"] for f in fk])])
     A3_home = np.array(A3(np.zeros(q.size1())))

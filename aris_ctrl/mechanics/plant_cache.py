@@ -29,6 +29,12 @@ FUNCTIONS = ("rhs", "inverse", "outputs", "dynamics", "constraint_matrix", "join
              "kinetic_energy")
 
 
+#: Bumped whenever the derivation's code changes what a cached Function computes (the
+#: toolbox version alone does not change between commits): 2 — the accelerometer heads no
+#: longer count the stator's angular acceleration twice.
+DERIVATION_REVISION = 2
+
+
 def model_key(model: Model) -> str:
     """SHA-256 of what the derivation depends on."""
     d = model.to_dict()
@@ -37,7 +43,8 @@ def model_key(model: Model) -> str:
         a.pop("damping", None)
     for k in ("file", "sha256", "variant", "variants", "description", "name"):
         d.pop(k, None)
-    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__},
+    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__,
+                       "revision": DERIVATION_REVISION},
                       sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()
 
