@@ -72,6 +72,24 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
     Method("hinf_lmi_state", False, (_TIME_LIMIT,),
            doc="H∞ state feedback by the bounded-real lemma"),
+    Method("classical", True, (
+        Option("acceleration_gain", "number", 2.0, minimum=0.0,
+               doc="g, translations: apparent mass (1 + g)·m below the roll-off"),
+        Option("acceleration_gain_rotation", "number", 2.0, minimum=0.0,
+               doc="g, rotations"),
+        Option("acceleration_rolloff_hz", "number", 10.0, positive=True,
+               doc="first-order roll-off of the acceleration feedback, Hz"),
+        Option("velocity_gain", "number", 0.3, minimum=0.0,
+               doc="c, translations, 1/s: blended (absolute above blend_hz) velocity"),
+        Option("velocity_gain_rotation", "number", 0.3, minimum=0.0, doc="c, rotations, 1/s"),
+        Option("position_gain", "number", 0.0, minimum=0.0,
+               doc="k, translations, 1/s²: relative position (adds stiffness)"),
+        Option("position_gain_rotation", "number", 0.0, minimum=0.0,
+               doc="k, rotations, 1/s²"),
+        Option("blend_hz", "number", 0.005, positive=True,
+               doc="complementary filters' crossover (accelerometers above, gaps below), Hz")),
+        doc="classical: acceleration feedback + blended velocity + relative position "
+            "(aris_ctrl.design.classical)"),
 )}
 
 #: The method names.

@@ -146,12 +146,20 @@ class DisturbanceData:
         lbf per √Hz, on the rack at its mass centre.
     direct_torque : float
         lbf·ft per √Hz.
+    stator_highpass_hz : float
+        Hz; when > 0 the stator's acceleration enters the design through a first-order
+        high-pass ``s/(s + ω_h)`` (6 more states): the station does not accelerate at DC, and
+        a flat design level down to DC charges the loop for raising the rack's apparent mass
+        at frequencies where that costs effort and rattle but isolates nothing — the optimum
+        then cancels the umbilicals' stiffness instead (the pass-through trap).  0: flat
+        (the default; older design files are unchanged).
     """
 
     stator_acceleration: float = 1000.0 * MICRO_G
     stator_angular_acceleration: float = 1000.0 * MICRO_G
     direct_force: float = 1e-3
     direct_torque: float = 1e-3
+    stator_highpass_hz: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -270,6 +278,13 @@ class DesignPlant:
         The data it was built from.
     info : dict
         Provenance (model name and hash, stiffness, umbilicals).
+    fusion : ndarray (12, n_physical_measurements), optional
+        The static fusion before whitening: ``[a; α; pose] = fusion · measurements``
+        (least squares over the heads, ft/s² and rad/s² at the F frame's origin; over the
+        gaps, ft and rad), ``S_y = blockdiag(L_a⁻¹, L_g⁻¹) · fusion``.
+    allocation : ndarray (n_coils, 6), optional
+        Minimum-norm coil forces (lbf) per unit commanded flotor acceleration (ft/s²,
+        rad/s²): ``pinv(B_v)``; ``S_u = allocation · diag(a_u) / k_F``.
     """
 
     P: ct.StateSpace
@@ -289,6 +304,8 @@ class DesignPlant:
     disturbance: DisturbanceData
     weights: Weights
     info: dict = field(default_factory=dict)
+    fusion: np.ndarray | None = None
+    allocation: np.ndarray | None = None
 
     # ------------------------------------------------------------------ blocks
     @property
@@ -570,8 +587,16 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     f_scale = np.array([lev.direct_force] * 3 + [lev.direct_torque] * 3)
     w_st = [f"w_{s}" for s in _STATOR]
     w_dir = [f"w_{s}" for s in _DIRECT]
-    dist = _static(np.diag(np.r_[d_scale, f_scale]), w_st + w_dir,
-                   list(_STATOR) + list(_DIRECT), "disturbance")
+    if lev.stator_highpass_hz > 0:  # a_s = level · s/(s + ω_h) · w_as = level (1 − ω_h/(s + ω_h))
+        wh = 2 * math.pi * lev.stator_highpass_hz
+        Z = np.zeros((6, 6))
+        dist = ct.ss(-wh * np.eye(6), np.hstack([np.eye(6), Z]),
+                     np.vstack([-wh * np.diag(d_scale), Z]), np.diag(np.r_[d_scale, f_scale]),
+                     inputs=w_st + w_dir, outputs=list(_STATOR) + list(_DIRECT),
+                     states=[f"hp_{s}" for s in _STATOR], name="disturbance")
+    else:
+        dist = _static(np.diag(np.r_[d_scale, f_scale]), w_st + w_dir,
+                       list(_STATOR) + list(_DIRECT), "disturbance")
 
     # weights
     Wp = ct.ss(acceleration_weight(weights))
@@ -610,4 +635,6 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
         linear=G, measurement_names=tuple(meas),
         command_names=tuple(f"i_cmd{k + 1}" for k in range(n)), S_y=S_y, S_u=S_u,
         actuators=actuators, sensors=sensors, disturbance=disturbance, weights=weights,
-        info={**(info or {}), "delay_s": float(delay)})
+        info={**(info or {}), "delay_s": float(delay)},
+        fusion=np.block([[F_a, np.zeros((6, n))], [np.zeros((6, 3 * len(heads))), F_g]]),
+        allocation=alloc)

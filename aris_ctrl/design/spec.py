@@ -17,7 +17,9 @@ Schema (every table and key; anything else is rejected with a
 ``[sensors]``     ``gap_noise`` (ft/√Hz), ``accelerometer_noise`` ((ft/s²)/√Hz, overrides
                   the model file's, one value for every head).
 ``[disturbance]`` ``stator_acceleration_ug`` (µg/√Hz), ``stator_angular_acceleration``
-                  (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz).
+                  (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz),
+                  ``stator_highpass_hz`` (Hz; > 0: the stator's design level rolls off below
+                  it, first order; default 0, flat).
 ``[weights.acceleration]`` ``dc_gain``, ``hf_gain``, ``zero_hz``, ``order``, ``rolloff_hz``,
                   ``rolloff_order`` (see :class:`aris_ctrl.design.plant.Weights`).
 ``[weights.rattle]`` ``corner_hz``.
@@ -221,7 +223,7 @@ def load_design(path) -> DesignSpec:
                                           positive=True))
 
     t = rd.section("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
-                                 "direct_force", "direct_torque"})
+                                 "direct_force", "direct_torque", "stator_highpass_hz"})
     dd = DisturbanceData()
     dist = DisturbanceData(
         stator_acceleration=MICRO_G * rd.number(t, "disturbance", "stator_acceleration_ug",
@@ -232,7 +234,9 @@ def load_design(path) -> DesignSpec:
         direct_force=rd.number(t, "disturbance", "direct_force", dd.direct_force,
                                positive=True),
         direct_torque=rd.number(t, "disturbance", "direct_torque", dd.direct_torque,
-                                positive=True))
+                                positive=True),
+        stator_highpass_hz=rd.number(t, "disturbance", "stator_highpass_hz",
+                                     dd.stator_highpass_hz, nonneg=True))
 
     rd.section("weights", set())
     wd = Weights()

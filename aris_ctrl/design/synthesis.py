@@ -47,7 +47,7 @@ from .methods import REGISTRY
 from .plant import DesignPlant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
-           "synthesize", "METHODS", "check_well_posed"]
+           "classical", "synthesize", "METHODS", "check_well_posed"]
 
 
 @dataclass
@@ -515,6 +515,28 @@ def _reconstruct(A, B2, C2, X, Y, Ah, Bh, Ch, Dk, info, rtol=1e-9):
     Bk = Ni @ (Bh - X @ B2 @ Dk)
     Ak = Ni @ (Ah - N @ Bk @ C2 @ Y - X @ B2 @ Ck @ M.T - X @ (A + B2 @ Dk @ C2) @ Y) @ Mi
     return ct.ss(Ak, Bk, Ck, Dk)
+
+
+# --------------------------------------------------------------------------- classical
+def classical(dp: DesignPlant, acceleration_gain: float = 2.0,
+              acceleration_gain_rotation: float = 2.0, acceleration_rolloff_hz: float = 10.0,
+              velocity_gain: float = 0.3, velocity_gain_rotation: float = 0.3,
+              position_gain: float = 0.0, position_gain_rotation: float = 0.0,
+              blend_hz: float = 0.005) -> SynthesisResult:
+    """The classical controller of :mod:`aris_ctrl.design.classical` (gains from the design
+    file, nothing optimised); ``norm`` is the H∞ norm it achieves on the design plant.
+
+    Units: accelerations gains dimensionless, velocity gains 1/s, position gains 1/s²,
+    frequencies Hz; ``*_rotation`` for roll, pitch and yaw, the others for x, y, z.
+    """
+    from .classical import classical_controller
+
+    t0 = time.perf_counter()
+    K = classical_controller(dp, (acceleration_gain, acceleration_gain_rotation),
+                             acceleration_rolloff_hz, (velocity_gain, velocity_gain_rotation),
+                             (position_gain, position_gain_rotation), blend_hz)
+    return _finish(dp, "classical", K, None, t0,
+                   {"solver": "aris_ctrl.design.classical", "status": "ok"}, "inf")
 
 
 # --------------------------------------------------------------------------- dispatch
