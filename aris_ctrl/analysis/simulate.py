@@ -33,6 +33,7 @@ from scipy.optimize import brentq
 
 from ..conventions import DIST_POINT, DISTURBANCE_NAMES, STATE_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, FullExtensionError
+from ..files import atomic_path
 from ..mechanics.plant import ArisPlant, TruthModel
 from .compiled import compiled_plant
 
@@ -211,13 +212,11 @@ class SimulationResult:
             cols["closure"] = self.closure
         for k, v in (extra or {}).items():
             cols[k] = v
-        tmp = path.with_name(path.name + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(cols)
             for row in zip(*cols.values(), strict=True):
                 w.writerow([f"{v:.12g}" for v in row])
-        tmp.replace(path)
         return path
 
 

@@ -67,6 +67,7 @@ import numpy as np
 
 from ..conventions import AXES, DIRECT_INPUT_NAMES, MICRO_G, STATOR_INPUT_NAMES
 from ..errors import ArisError
+from ..files import atomic_path
 
 __all__ = [
     "ActuatorData",
@@ -396,16 +397,13 @@ class DesignPlant:
 def _write_matrices(target: Path, data: dict) -> Path:
     import scipy.io
 
-    tmp = target.with_name(target.name + ".tmp")
-    if target.suffix == ".npz":
-        with tmp.open("wb") as fh:
+    with atomic_path(target) as tmp, tmp.open("wb") as fh:
+        if target.suffix == ".npz":
             np.savez(fh, **{k: (np.array(v, dtype=str) if isinstance(v, np.ndarray)
                                 and v.dtype == object else v) for k, v in data.items()})
-    else:
-        with tmp.open("wb") as fh:
+        else:
             scipy.io.savemat(fh, {k: (list(v) if isinstance(v, np.ndarray) and v.dtype == object
                                       else v) for k, v in data.items()}, oned_as="column")
-    tmp.replace(target)
     return target
 
 

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-import tempfile
 from pathlib import Path
 
 import control as ct
@@ -38,6 +37,7 @@ import numpy as np
 from .. import __version__
 from ..analysis.linearize import OperatingPoint, signal_units
 from ..errors import ArisError
+from ..files import atomic_path
 from ..model.data import INTERNAL_UNITS, Model
 
 __all__ = ["FORMATS", "save_linear_model", "load_linear_model", "matlab_dir"]
@@ -148,39 +148,11 @@ def save_linear_model(path, sys: ct.StateSpace, model: Model, op: OperatingPoint
     if path.exists() and not force:
         raise FileExistsError(f"{path} exists (use --force to overwrite)")
     data = _contents(sys, model, op, coordinates)
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            (_write_mat if suffix == ".mat" else _write_npz)(fh, data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if force:
-            os.replace(tmp, path)
-        else:
-            _move_no_overwrite(tmp, path)
-    except FileExistsError:
-        os.unlink(tmp)
-        raise FileExistsError(f"{path} exists (use --force to overwrite)") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path, overwrite=force) as tmp, tmp.open("wb") as fh:
+        (_write_mat if suffix == ".mat" else _write_npz)(fh, data)
+        fh.flush()
+        os.fsync(fh.fileno())
     return path
-
-
-def _move_no_overwrite(tmp: str, path: Path) -> None:
-    """Move ``tmp`` to ``path`` unless ``path`` exists (atomically where hard links work)."""
-    try:
-        os.link(tmp, path)  # fails if the file appeared since the check
-    except FileExistsError:
-        raise
-    except OSError:  # no hard links on this file system
-        if path.exists():
-            raise FileExistsError(str(path)) from None
-        os.replace(tmp, path)
-        return
-    os.unlink(tmp)
 
 
 def _text(v) -> str:

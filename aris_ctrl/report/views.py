@@ -21,7 +21,6 @@ works.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +29,7 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from ..errors import ArisError
+from ..files import atomic_path
 from ..mechanics.kinematics import Kinematics, RattleSpace, WorkspaceBoundary
 
 __all__ = ["Configuration", "configuration", "draw_configuration", "draw_closeup", "margin_label",
@@ -286,13 +286,8 @@ def draw_closeup(ax, cfg: Configuration, actuator: int, home: Configuration | No
 def save_figure(fig: Figure, path, dpi: int = 130) -> Path:
     """Save ``fig`` to ``path`` whole (temporary file in the same folder, then renamed)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi)
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -393,13 +388,8 @@ def animate(kin: Kinematics, result, path, *, fps: int = 15, max_frames: int = 1
         return ()
 
     anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         anim.save(tmp, writer=writer, dpi=dpi)
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
