@@ -164,24 +164,8 @@ def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
     return synthesis
 
 
-def load_design(path) -> DesignSpec:
-    """Load and validate a design file.
-
-    Raises
-    ------
-    DesignFileError
-        Naming the file, the table and the key, and what was expected.
-    """
-    path = Path(path)
-    rd = _Reader(path)
-    raw, rd.doc = rd.read()
-    doc = rd.doc
-    top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
-           "validation"}
-    for k in doc:
-        if k not in top:
-            rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
-
+def _design_section(rd: _Reader, path: Path):
+    """``[design]``: the table, the method, the model file, the stiffness, the compare list."""
     d = rd.section("design", {"name", "description", "method", "model", "stiffness",
                             "umbilicals", "sample_rate_hz", "discretization", "compare"},
                  required=True)
@@ -202,28 +186,38 @@ def load_design(path) -> DesignSpec:
     compare = d.get("compare", [])
     if not isinstance(compare, list) or any(c not in METHODS for c in compare):
         rd.fail("design", "compare", f"a list of methods among {', '.join(METHODS)}")
+    return d, method, model, stiffness, compare
 
+
+def _actuators(rd: _Reader) -> ActuatorData:
+    """``[actuators]``: the coils (defaults: :class:`ActuatorData`)."""
     a = rd.section("actuators", {"force_per_ampere", "bandwidth_hz", "force_limit"})
     dflt = ActuatorData()
-    act = ActuatorData(
+    return ActuatorData(
         force_per_ampere=rd.number(a, "actuators", "force_per_ampere", dflt.force_per_ampere,
                                    positive=True),
         bandwidth_hz=rd.number(a, "actuators", "bandwidth_hz", dflt.bandwidth_hz,
                                positive=True),
         force_limit=rd.number(a, "actuators", "force_limit", dflt.force_limit, positive=True))
 
+
+def _sensors(rd: _Reader) -> SensorData:
+    """``[sensors]``: the measurement noise (defaults: :class:`SensorData`)."""
     s = rd.section("sensors", {"gap_noise", "accelerometer_noise"})
     acc_noise = ()
     if "accelerometer_noise" in s:
         acc_noise = rd.number(s, "sensors", "accelerometer_noise", positive=True)
-    sens = SensorData(accelerometer_noise=acc_noise,
+    return SensorData(accelerometer_noise=acc_noise,
                       gap_noise=rd.number(s, "sensors", "gap_noise", SensorData().gap_noise,
                                           positive=True))
 
+
+def _disturbance(rd: _Reader) -> DisturbanceData:
+    """``[disturbance]``: the disturbance levels (defaults: :class:`DisturbanceData`)."""
     t = rd.section("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
                                  "direct_force", "direct_torque"})
     dd = DisturbanceData()
-    dist = DisturbanceData(
+    return DisturbanceData(
         stator_acceleration=MICRO_G * rd.number(t, "disturbance", "stator_acceleration_ug",
                                                 dd.stator_acceleration / MICRO_G,
                                                 positive=True),
@@ -234,6 +228,9 @@ def load_design(path) -> DesignSpec:
         direct_torque=rd.number(t, "disturbance", "direct_torque", dd.direct_torque,
                                 positive=True))
 
+
+def _weights(rd: _Reader) -> Weights:
+    """``[weights.*]``: the design weights (defaults: :class:`Weights`)."""
     rd.section("weights", set())
     wd = Weights()
     wa = rd.section("weights.acceleration", {"dc_gain", "hf_gain", "zero_hz", "order",
@@ -266,13 +263,11 @@ def load_design(path) -> DesignSpec:
                                               wd.input_uncertainty_corner_hz, positive=True))
     if not weights.accel_dc_gain < weights.accel_hf_gain:
         rd.fail(tb, "dc_gain", f"less than hf_gain ({weights.accel_hf_gain:g})")
+    return weights
 
-    lim = rd.section("limits", {"rattle_space", "force_limit"})
-    rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
-    flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
 
-    synthesis = _synthesis_table(rd, method, compare)
-
+def _validation(rd: _Reader, path: Path) -> ValidationSpec:
+    """``[validation]``: the nonlinear checks (defaults: :class:`ValidationSpec`)."""
     v = rd.section("validation", {"enabled", "frequencies_hz", "amplitude_ft", "periods",
                                 "sampled", "duration_s", "seed", "spectrum",
                                 "spectrum_factor", "output_rate_hz"})
@@ -288,7 +283,7 @@ def load_design(path) -> DesignSpec:
         if not sp.is_file():
             rd.fail("validation", "spectrum", f"'iss' or an existing file, {sp} is not one")
         spectrum = str(sp)
-    val = ValidationSpec(
+    return ValidationSpec(
         enabled=rd.boolean(v, "validation", "enabled", vd.enabled),
         frequencies_hz=tuple(float(f) for f in freqs),
         amplitude_ft=rd.number(v, "validation", "amplitude_ft", vd.amplitude_ft, positive=True),
@@ -301,6 +296,38 @@ def load_design(path) -> DesignSpec:
                                   positive=True),
         output_rate_hz=rd.number(v, "validation", "output_rate_hz", vd.output_rate_hz,
                                  positive=True))
+
+
+def load_design(path) -> DesignSpec:
+    """Load and validate a design file.
+
+    Raises
+    ------
+    DesignFileError
+        Naming the file, the table and the key, and what was expected.
+    """
+    path = Path(path)
+    rd = _Reader(path)
+    raw, rd.doc = rd.read()
+    doc = rd.doc
+    top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
+           "validation"}
+    for k in doc:
+        if k not in top:
+            rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
+
+    d, method, model, stiffness, compare = _design_section(rd, path)
+    act = _actuators(rd)
+    sens = _sensors(rd)
+    dist = _disturbance(rd)
+    weights = _weights(rd)
+    lim = rd.section("limits", {"rattle_space", "force_limit"})
+    rattle = rd.number(lim, "limits", "rattle_space", 0.04, positive=True)
+    flim = rd.number(lim, "limits", "force_limit", act.force_limit, positive=True)
+
+    synthesis = _synthesis_table(rd, method, compare)
+
+    val = _validation(rd, path)
 
     return DesignSpec(
         path=path, sha256=hashlib.sha256(raw).hexdigest(),
