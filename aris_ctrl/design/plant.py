@@ -23,16 +23,23 @@ Built with :func:`control.interconnect` from named blocks, so every signal keeps
 
     w = [w_as_x … w_als_z,  w_fd_x … w_td_z,  n_<head>_a<c> …,  n_gap1 … n_gapn,
          (w_du_x … w_du_yaw)]
-    u = [u1 … un]                                          (normalised current commands)
-    z = [z_acc_x … z_alpha_z,  z_rat_x … z_rat_yaw,  z_u1 … z_un]
-    y = [y_<head>_a<c> …,  y_gap1 … y_gapn]                (normalised measurements)
+    u = [u_x … u_yaw]                  (normalised commanded flotor accelerations, 6)
+    z = [z_acc_x … z_alpha_z,  z_rat_x … z_rat_yaw,  z_u_x … z_u_yaw]
+    y = [y_acc_x … y_alpha_z,  y_x … y_yaw]    (fused, whitened measurements, 12)
+
+The measurements enter fused (the heads' readings → the rigid-body acceleration, the gaps
+→ the pose, by least squares) and the controls leave allocated (6 accelerations → n coil
+currents by the minimum-norm force): :attr:`DesignPlant.S_y` and :attr:`DesignPlant.S_u`
+are those static maps, so the physical controller reads the 3k head axes and n gaps and
+commands the n coils.
 
 All signals of ``P`` are normalised so that the synthesis sees numbers of order one:
 
 * ``w_as = a_stator / a_ref`` (``a_ref``: the design stator-acceleration level),
   ``w_als = α_stator / α_ref``, ``w_fd = f_d / f_ref``, ``w_td = t_d / t_ref``;
 * ``n`` — unit-density sensor noise; ``y = (measurement + noise) / noise density``;
-* ``u = i_cmd / i_max`` with ``i_max = force_limit / k_F``;
+* ``u = a_cmd / a_u`` per axis, ``a_u`` the acceleration at which the busiest coil reaches
+  the force limit (so ``|u| ≤ 1`` keeps every coil within it for one axis at a time);
 * ``z_acc = W_p(s) · a_flotor / a_ref`` and ``z_alpha = W_p(s) · α_flotor / α_ref`` — so that
   the path ``w_as → z_acc`` *is* ``W_p · T`` with ``T`` the transmissibility (stator →
   flotor acceleration);
@@ -53,6 +60,11 @@ bandwidth).  With γ ≤ 1 the closed loop meets every bound.
 The controller found for ``P`` maps normalised measurements to normalised commands;
 :meth:`DesignPlant.to_physical` turns it into the physical controller ``(heads in ft/s²,
 gaps in ft) → i_cmd (A)`` that the gain files and the nonlinear validation use.
+
+References
+----------
+K. Zhou, J. C. Doyle and K. Glover, *Robust and Optimal Control*, Prentice Hall, 1996
+(the generalized plant and its normalisation, §13–17).
 """
 
 from __future__ import annotations
@@ -444,6 +456,129 @@ def _skew(r):
     return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
 
 
+def _sensor_data(sensors: SensorData | None, heads) -> SensorData:
+    """The sensor data with one accelerometer noise density per head (one value for every
+    head, or the model file's), checked."""
+    sensors = sensors or SensorData()
+    if isinstance(sensors.accelerometer_noise, int | float):  # one value for every head
+        sensors = SensorData(accelerometer_noise=(float(sensors.accelerometer_noise),)
+                             * len(heads), gap_noise=sensors.gap_noise)
+    elif not sensors.accelerometer_noise:  # the model file's
+        sensors = SensorData(accelerometer_noise=tuple(float(h.noise) for h in heads),
+                             gap_noise=sensors.gap_noise)
+    if len(sensors.accelerometer_noise) != len(heads):
+        raise ArisError(f"{len(sensors.accelerometer_noise)} accelerometer noise levels for "
+                        f"{len(heads)} heads")
+    if min(sensors.accelerometer_noise) <= 0 or sensors.gap_noise <= 0:
+        raise ArisError("sensor noise densities must be positive (the synthesis needs a "
+                        "full-rank measurement noise)")
+    return sensors
+
+
+def _sensor_fusion(G: ct.StateSpace, heads, sensors: SensorData, n: int):
+    """Heads → rigid-body acceleration and gaps → pose by least squares, each group
+    whitened: ``(S_y (12 × 3k+n), measurement names, y names, noise names, the block)``."""
+    meas = [f"{h.name}_a{c}" for h in heads for c in "xyz"] + [f"gap{k + 1}" for k in range(n)]
+    C_h = np.vstack([np.hstack([np.eye(3), -_skew(h.position)]) for h in heads])
+    out_G = list(G.output_labels)
+    C_g = G.C[[out_G.index(f"gap{k + 1}") for k in range(n)], 0:6]
+    if np.linalg.matrix_rank(C_h) < 6 or np.linalg.matrix_rank(C_g) < 6:
+        raise ArisError("the accelerometer heads or gap sensors do not observe all six axes")
+    sig_h = np.repeat(np.asarray(sensors.accelerometer_noise, float), 3)
+    F_a, F_g = np.linalg.pinv(C_h), np.linalg.pinv(C_g)
+    L_a = np.linalg.cholesky(F_a @ np.diag(sig_h ** 2) @ F_a.T)
+    L_g = np.linalg.cholesky(sensors.gap_noise ** 2 * F_g @ F_g.T)
+    S_y = np.zeros((12, len(meas)))
+    S_y[:6, :3 * len(heads)] = np.linalg.solve(L_a, F_a)
+    S_y[6:, 3 * len(heads):] = np.linalg.solve(L_g, F_g)
+    y_names = [f"y_{a}" for a in ACC_NAMES] + [f"y_{a}" for a in AXES]
+    n_names = [f"n_{a}" for a in ACC_NAMES] + [f"n_{a}" for a in AXES]
+    sens = _static(np.hstack([S_y, np.eye(12)]), meas + n_names, y_names, "sensors")
+    return S_y, meas, y_names, n_names, sens
+
+
+def _actuation(G: ct.StateSpace, actuators: ActuatorData, weights: Weights, delay: float,
+               n: int):
+    """The controls ``u`` (commanded flotor accelerations, scaled to the force limit) to the
+    coil forces: allocation, input uncertainty, the Padé delay and the coil lag.  Returns
+    ``(S_f (n × 6) lbf per unit u, S_u (n × 6) A per unit u, u names, uncertainty input
+    names, the lag block, the other blocks)``."""
+    f_cols = [list(G.input_labels).index(f"f_act{k + 1}") for k in range(n)]
+    B_v = G.B[6:12, f_cols]
+    alloc = np.linalg.pinv(B_v)  # (n, 6): minimum-norm forces for a unit acceleration
+    a_u = actuators.force_limit / np.abs(alloc).max(axis=0)
+    S_f = alloc @ np.diag(a_u)  # lbf per unit u
+    S_u = S_f / actuators.force_per_ampere  # A per unit u
+    u_names = [f"u_{a}" for a in AXES]
+    beta = np.repeat(np.asarray(weights.input_uncertainty, float), 3)
+    robust = bool(np.any(beta > 0))
+    w_du = [f"w_du_{a}" for a in AXES] if robust else []
+    extra = []
+    if robust:  # u_applied = u + β ω_b/(s + ω_b) w_du
+        wb = 2 * math.pi * weights.input_uncertainty_corner_hz
+        ua = [f"ua_{a}" for a in AXES]
+        du = [f"du_{a}" for a in AXES]
+        extra = [ct.ss(-wb * np.eye(6), wb * np.eye(6), np.diag(beta), np.zeros((6, 6)),
+                       inputs=w_du, outputs=du, states=[f"wdu_{a}" for a in AXES],
+                       name="W_input"),
+                 _static(np.hstack([np.eye(6), np.eye(6)]), u_names + du, ua, "input_sum")]
+    lag_in = ua if robust else u_names
+    if delay > 0:  # first-order Padé: −1 + (4/τ)/(s + 2/τ)
+        ud = [f"ud_{a}" for a in AXES]
+        extra.append(ct.ss(-2.0 / delay * np.eye(6), np.eye(6), 4.0 / delay * np.eye(6),
+                           -np.eye(6), inputs=lag_in, outputs=ud,
+                           states=[f"delay_{a}" for a in AXES], name="delay"))
+        lag_in = ud
+    wc = actuators.omega
+    if math.isfinite(wc):
+        lag = ct.ss(-wc * np.eye(6), wc * np.eye(6), S_f, np.zeros((n, 6)), inputs=lag_in,
+                    outputs=[f"f_act{k + 1}" for k in range(n)],
+                    states=[f"coil_{a}" for a in AXES], name="coils")
+    else:  # ideal coils (a model for quick studies; the validation keeps no lag either)
+        lag = _static(S_f, lag_in, [f"f_act{k + 1}" for k in range(n)], "coils")
+    return S_f, S_u, u_names, w_du, lag, extra
+
+
+def _disturbance_inputs(lev: DisturbanceData):
+    """The normalised exogenous inputs: ``(stator scale (6,), stator input names, direct
+    input names, the scaling block)``."""
+    d_scale = np.array([lev.stator_acceleration] * 3 + [lev.stator_angular_acceleration] * 3)
+    f_scale = np.array([lev.direct_force] * 3 + [lev.direct_torque] * 3)
+    w_st = [f"w_{s}" for s in _STATOR]
+    w_dir = [f"w_{s}" for s in _DIRECT]
+    dist = _static(np.diag(np.r_[d_scale, f_scale]), w_st + w_dir,
+                   list(_STATOR) + list(_DIRECT), "disturbance")
+    return d_scale, w_st, w_dir, dist
+
+
+def _weight_blocks(weights: Weights, d_scale: np.ndarray, u_names: list):
+    """The performance weights: acceleration (per axis, normalised by the stator level),
+    rattle space and effort, with their output names."""
+    Wp = ct.ss(acceleration_weight(weights))
+    z_acc = [f"z_{a}" for a in ACC_NAMES]
+    blocks = []
+    for i, a in enumerate(ACC_NAMES):
+        sc = 1.0 / d_scale[i]
+        blocks.append(ct.ss(Wp.A, Wp.B * sc, Wp.C, Wp.D * sc, inputs=[a], outputs=[z_acc[i]],
+                            states=[f"wp_{a}_{j}" for j in range(Wp.nstates)],
+                            name=f"Wp_{a}"))
+    wr2 = (2 * math.pi * weights.rattle_corner_hz) ** 2
+    z_rat = [f"z_rat_{a}" for a in AXES]
+    rattle = _static(np.diag(wr2 / d_scale), list(AXES), z_rat, "W_rattle")
+    z_u = [f"z_{u}" for u in u_names]
+    if math.isfinite(weights.effort_corner_hz):
+        wu = 2 * math.pi * weights.effort_corner_hz
+        k = weights.effort_hf_ratio
+        # ρ (1 + s/ω)/(1 + s/(kω)) = ρk + ρ(1 − k)·kω/(s + kω)
+        a = -k * wu
+        effort = ct.ss(a * np.eye(6), np.eye(6), weights.effort * (1 - k) * k * wu * np.eye(6),
+                       weights.effort * k * np.eye(6), inputs=u_names, outputs=z_u,
+                       states=[f"wu_{a_}" for a_ in AXES], name="W_effort")
+    else:
+        effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
+    return blocks, rattle, effort, z_acc, z_rat, z_u
+
+
 def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | None = None,
                        sensors: SensorData | None = None,
                        disturbance: DisturbanceData | None = None,
@@ -492,108 +627,12 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
     if len(heads) < 2:
         raise ArisError("the design plant needs at least two accelerometer heads (three "
                         "non-collinear for all six axes) in the model file")
-    sensors = sensors or SensorData()
-    if isinstance(sensors.accelerometer_noise, int | float):  # one value for every head
-        sensors = SensorData(accelerometer_noise=(float(sensors.accelerometer_noise),)
-                             * len(heads), gap_noise=sensors.gap_noise)
-    elif not sensors.accelerometer_noise:  # the model file's
-        sensors = SensorData(accelerometer_noise=tuple(float(h.noise) for h in heads),
-                             gap_noise=sensors.gap_noise)
-    if len(sensors.accelerometer_noise) != len(heads):
-        raise ArisError(f"{len(sensors.accelerometer_noise)} accelerometer noise levels for "
-                        f"{len(heads)} heads")
-    if min(sensors.accelerometer_noise) <= 0 or sensors.gap_noise <= 0:
-        raise ArisError("sensor noise densities must be positive (the synthesis needs a "
-                        "full-rank measurement noise)")
-
+    sensors = _sensor_data(sensors, heads)
     G = _with_acceleration_outputs(linear)
-    inputs_G = list(G.input_labels)
-    f_cols = [inputs_G.index(f"f_act{k + 1}") for k in range(n)]
-    meas = [f"{h.name}_a{c}" for h in heads for c in "xyz"] + [f"gap{k + 1}" for k in range(n)]
-
-    # sensor fusion + whitening
-    C_h = np.vstack([np.hstack([np.eye(3), -_skew(h.position)]) for h in heads])
-    out_G = list(G.output_labels)
-    C_g = G.C[[out_G.index(f"gap{k + 1}") for k in range(n)], 0:6]
-    if np.linalg.matrix_rank(C_h) < 6 or np.linalg.matrix_rank(C_g) < 6:
-        raise ArisError("the accelerometer heads or gap sensors do not observe all six axes")
-    sig_h = np.repeat(np.asarray(sensors.accelerometer_noise, float), 3)
-    F_a, F_g = np.linalg.pinv(C_h), np.linalg.pinv(C_g)
-    L_a = np.linalg.cholesky(F_a @ np.diag(sig_h ** 2) @ F_a.T)
-    L_g = np.linalg.cholesky(sensors.gap_noise ** 2 * F_g @ F_g.T)
-    S_y = np.zeros((12, len(meas)))
-    S_y[:6, :3 * len(heads)] = np.linalg.solve(L_a, F_a)
-    S_y[6:, 3 * len(heads):] = np.linalg.solve(L_g, F_g)
-    y_names = [f"y_{a}" for a in ACC_NAMES] + [f"y_{a}" for a in AXES]
-    n_names = [f"n_{a}" for a in ACC_NAMES] + [f"n_{a}" for a in AXES]
-    sens = _static(np.hstack([S_y, np.eye(12)]), meas + n_names, y_names, "sensors")
-
-    # force allocation: commanded accelerations → coil forces → coil currents
-    B_v = G.B[6:12, f_cols]
-    alloc = np.linalg.pinv(B_v)  # (n, 6): minimum-norm forces for a unit acceleration
-    a_u = actuators.force_limit / np.abs(alloc).max(axis=0)
-    S_f = alloc @ np.diag(a_u)  # lbf per unit u
-    S_u = S_f / actuators.force_per_ampere  # A per unit u
-    u_names = [f"u_{a}" for a in AXES]
-    beta = np.repeat(np.asarray(weights.input_uncertainty, float), 3)
-    robust = bool(np.any(beta > 0))
-    w_du = [f"w_du_{a}" for a in AXES] if robust else []
-    extra = []
-    if robust:  # u_applied = u + β ω_b/(s + ω_b) w_du
-        wb = 2 * math.pi * weights.input_uncertainty_corner_hz
-        ua = [f"ua_{a}" for a in AXES]
-        du = [f"du_{a}" for a in AXES]
-        extra = [ct.ss(-wb * np.eye(6), wb * np.eye(6), np.diag(beta), np.zeros((6, 6)),
-                       inputs=w_du, outputs=du, states=[f"wdu_{a}" for a in AXES],
-                       name="W_input"),
-                 _static(np.hstack([np.eye(6), np.eye(6)]), u_names + du, ua, "input_sum")]
-    lag_in = ua if robust else u_names
-    if delay > 0:  # first-order Padé: −1 + (4/τ)/(s + 2/τ)
-        ud = [f"ud_{a}" for a in AXES]
-        extra.append(ct.ss(-2.0 / delay * np.eye(6), np.eye(6), 4.0 / delay * np.eye(6),
-                           -np.eye(6), inputs=lag_in, outputs=ud,
-                           states=[f"delay_{a}" for a in AXES], name="delay"))
-        lag_in = ud
-    wc = actuators.omega
-    if math.isfinite(wc):
-        lag = ct.ss(-wc * np.eye(6), wc * np.eye(6), S_f, np.zeros((n, 6)), inputs=lag_in,
-                    outputs=[f"f_act{k + 1}" for k in range(n)],
-                    states=[f"coil_{a}" for a in AXES], name="coils")
-    else:  # ideal coils (a model for quick studies; the validation keeps no lag either)
-        lag = _static(S_f, lag_in, [f"f_act{k + 1}" for k in range(n)], "coils")
-
-    # exogenous inputs: normalised stator acceleration and direct load
-    lev = disturbance
-    d_scale = np.array([lev.stator_acceleration] * 3 + [lev.stator_angular_acceleration] * 3)
-    f_scale = np.array([lev.direct_force] * 3 + [lev.direct_torque] * 3)
-    w_st = [f"w_{s}" for s in _STATOR]
-    w_dir = [f"w_{s}" for s in _DIRECT]
-    dist = _static(np.diag(np.r_[d_scale, f_scale]), w_st + w_dir,
-                   list(_STATOR) + list(_DIRECT), "disturbance")
-
-    # weights
-    Wp = ct.ss(acceleration_weight(weights))
-    z_acc = [f"z_{a}" for a in ACC_NAMES]
-    blocks = []
-    for i, a in enumerate(ACC_NAMES):
-        sc = 1.0 / d_scale[i]
-        blocks.append(ct.ss(Wp.A, Wp.B * sc, Wp.C, Wp.D * sc, inputs=[a], outputs=[z_acc[i]],
-                            states=[f"wp_{a}_{j}" for j in range(Wp.nstates)],
-                            name=f"Wp_{a}"))
-    wr2 = (2 * math.pi * weights.rattle_corner_hz) ** 2
-    z_rat = [f"z_rat_{a}" for a in AXES]
-    rattle = _static(np.diag(wr2 / d_scale), list(AXES), z_rat, "W_rattle")
-    z_u = [f"z_{u}" for u in u_names]
-    if math.isfinite(weights.effort_corner_hz):
-        wu = 2 * math.pi * weights.effort_corner_hz
-        k = weights.effort_hf_ratio
-        # ρ (1 + s/ω)/(1 + s/(kω)) = ρk + ρ(1 − k)·kω/(s + kω)
-        a = -k * wu
-        effort = ct.ss(a * np.eye(6), np.eye(6), weights.effort * (1 - k) * k * wu * np.eye(6),
-                       weights.effort * k * np.eye(6), inputs=u_names, outputs=z_u,
-                       states=[f"wu_{a_}" for a_ in AXES], name="W_effort")
-    else:
-        effort = _static(weights.effort * np.eye(6), u_names, z_u, "W_effort")
+    S_y, meas, y_names, n_names, sens = _sensor_fusion(G, heads, sensors, n)
+    S_f, S_u, u_names, w_du, lag, extra = _actuation(G, actuators, weights, delay, n)
+    d_scale, w_st, w_dir, dist = _disturbance_inputs(disturbance)
+    blocks, rattle, effort, z_acc, z_rat, z_u = _weight_blocks(weights, d_scale, u_names)
 
     inputs = w_st + w_dir + n_names + w_du + u_names
     outputs = z_acc + z_rat + z_u + y_names
