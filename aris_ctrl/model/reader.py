@@ -304,6 +304,91 @@ _TOP_KEYS = ("model", "units", "flotor", "stator", "joints", "linkage", "actuato
              "variants", "accelerometer", "umbilical")
 
 
+def _bodies(rd: _Reader, doc: dict):
+    """``[flotor]`` and ``[stator]``: (flotor, stator or None)."""
+    fl = rd.table(doc, "flotor")
+    rd.check_keys(fl, "flotor", required=("mass", "inertia"))
+    flotor = RigidBodyData(rd.number(fl, "flotor", "mass", dimension="mass", positive=True),
+                           frozen(_inertia(rd, fl, "flotor", "inertia")))
+
+    st = rd.table(doc, "stator", required=False)
+    stator = None
+    if "stator" in doc:
+        rd.check_keys(st, "stator", required=("inertia",), optional=("mass",))
+        stator = RigidBodyData(rd.number(st, "stator", "mass", math.inf, dimension="mass",
+                                         positive=True),
+                               frozen(_inertia(rd, st, "stator", "inertia")))
+    return flotor, stator
+
+
+def _linkages(rd: _Reader, doc: dict) -> tuple:
+    """``[joints]``, ``[linkage]`` and the ``[[actuator]]`` tables: the linkages."""
+    joints = rd.table(doc, "joints", required=False)
+    rd.check_keys(joints, "joints", optional=("stiffness", "damping"))
+    _joint_values(rd, joints, "joints", "stiffness", "torsional_stiffness")
+    _joint_values(rd, joints, "joints", "damping", "torsional_damping")
+
+    defaults = rd.table(doc, "linkage", required=False)
+    rd.check_keys(defaults, "linkage", optional=_LINKAGE_KEYS - {"name"})
+
+    if "actuator" not in doc:
+        rd.fail(None, "actuator", "one or more [[actuator]] tables (missing)")
+    acts = rd.array_of_tables(doc, "actuator")
+    if not acts:
+        rd.fail(None, "actuator", "one or more [[actuator]] tables")
+    linkages = tuple(_read_linkage(rd, i + 1, a, defaults, joints) for i, a in enumerate(acts))
+    _check_unique(rd, "actuator", [lk.name for lk in linkages])
+    return linkages
+
+
+def _variants(rd: _Reader, doc: dict) -> dict:
+    """``[variants.NAME]``: name → stiffness (a number or 6 per-joint values)."""
+    variants = {}
+    vt = rd.table(doc, "variants", required=False)
+    for vname, vtab in vt.items():
+        if not isinstance(vtab, dict):
+            rd.fail("variants", vname, "a table [variants.NAME] with a 'stiffness' key, got "
+                    f"{describe(vtab)}")
+        vtable = f"variants.{vname}"
+        rd.check_keys(vtab, vtable, required=("stiffness",))
+        k = _joint_values(rd, vtab, vtable, "stiffness", "torsional_stiffness")
+        variants[vname] = frozen(k) if isinstance(vtab["stiffness"], list) else float(k[0])
+    return variants
+
+
+def _accelerometers(rd: _Reader, doc: dict) -> list:
+    """The ``[[accelerometer]]`` heads."""
+    accels = []
+    for i, a in enumerate(rd.array_of_tables(doc, "accelerometer")):
+        table = f"accelerometer.{i + 1}"
+        rd.check_keys(a, table, required=("position",), optional=("name", "noise"))
+        accels.append(Accelerometer(
+            name=rd.string(a, table, "name", default=f"head{i + 1}"),
+            position=frozen(rd.array(a, table, "position", (3,), dimension="length")),
+            noise=rd.number(a, table, "noise", 0.0, dimension="acceleration_noise", nonneg=True),
+        ))
+    _check_unique(rd, "accelerometer", [a.name for a in accels])
+    return accels
+
+
+def _umbilicals(rd: _Reader, doc: dict) -> list:
+    """The ``[[umbilical]]`` spring-dampers."""
+    umbs = []
+    for i, a in enumerate(rd.array_of_tables(doc, "umbilical")):
+        table = f"umbilical.{i + 1}"
+        rd.check_keys(a, table, required=("stator_point", "flotor_point", "stiffness"),
+                      optional=("name", "damping"))
+        umbs.append(Umbilical(
+            name=rd.string(a, table, "name", default=f"umbilical{i + 1}"),
+            stator_point=frozen(rd.array(a, table, "stator_point", (3,), dimension="length")),
+            flotor_point=frozen(rd.array(a, table, "flotor_point", (3,), dimension="length")),
+            stiffness=rd.number(a, table, "stiffness", dimension="stiffness", nonneg=True),
+            damping=rd.number(a, table, "damping", 0.0, dimension="damping", nonneg=True),
+        ))
+    _check_unique(rd, "umbilical", [u.name for u in umbs])
+    return umbs
+
+
 def load_model(path=None, *, variant: str | None = None, stiffness=None,
                reduced_mass: bool = False) -> Model:
     """Load and validate a model file.
@@ -351,70 +436,11 @@ def load_model(path=None, *, variant: str | None = None, stiffness=None,
     description = rd.string(meta, "model", "description", default="")
     rd.string(meta, "model", "layout", default="")
 
-    fl = rd.table(doc, "flotor")
-    rd.check_keys(fl, "flotor", required=("mass", "inertia"))
-    flotor = RigidBodyData(rd.number(fl, "flotor", "mass", dimension="mass", positive=True),
-                           frozen(_inertia(rd, fl, "flotor", "inertia")))
-
-    st = rd.table(doc, "stator", required=False)
-    stator = None
-    if "stator" in doc:
-        rd.check_keys(st, "stator", required=("inertia",), optional=("mass",))
-        stator = RigidBodyData(rd.number(st, "stator", "mass", math.inf, dimension="mass",
-                                         positive=True),
-                               frozen(_inertia(rd, st, "stator", "inertia")))
-
-    joints = rd.table(doc, "joints", required=False)
-    rd.check_keys(joints, "joints", optional=("stiffness", "damping"))
-    _joint_values(rd, joints, "joints", "stiffness", "torsional_stiffness")
-    _joint_values(rd, joints, "joints", "damping", "torsional_damping")
-
-    defaults = rd.table(doc, "linkage", required=False)
-    rd.check_keys(defaults, "linkage", optional=_LINKAGE_KEYS - {"name"})
-
-    if "actuator" not in doc:
-        rd.fail(None, "actuator", "one or more [[actuator]] tables (missing)")
-    acts = rd.array_of_tables(doc, "actuator")
-    if not acts:
-        rd.fail(None, "actuator", "one or more [[actuator]] tables")
-    linkages = tuple(_read_linkage(rd, i + 1, a, defaults, joints) for i, a in enumerate(acts))
-    _check_unique(rd, "actuator", [lk.name for lk in linkages])
-
-    variants = {}
-    vt = rd.table(doc, "variants", required=False)
-    for vname, vtab in vt.items():
-        if not isinstance(vtab, dict):
-            rd.fail("variants", vname, "a table [variants.NAME] with a 'stiffness' key, got "
-                    f"{describe(vtab)}")
-        vtable = f"variants.{vname}"
-        rd.check_keys(vtab, vtable, required=("stiffness",))
-        k = _joint_values(rd, vtab, vtable, "stiffness", "torsional_stiffness")
-        variants[vname] = frozen(k) if isinstance(vtab["stiffness"], list) else float(k[0])
-
-    accels = []
-    for i, a in enumerate(rd.array_of_tables(doc, "accelerometer")):
-        table = f"accelerometer.{i + 1}"
-        rd.check_keys(a, table, required=("position",), optional=("name", "noise"))
-        accels.append(Accelerometer(
-            name=rd.string(a, table, "name", default=f"head{i + 1}"),
-            position=frozen(rd.array(a, table, "position", (3,), dimension="length")),
-            noise=rd.number(a, table, "noise", 0.0, dimension="acceleration_noise", nonneg=True),
-        ))
-    _check_unique(rd, "accelerometer", [a.name for a in accels])
-
-    umbs = []
-    for i, a in enumerate(rd.array_of_tables(doc, "umbilical")):
-        table = f"umbilical.{i + 1}"
-        rd.check_keys(a, table, required=("stator_point", "flotor_point", "stiffness"),
-                      optional=("name", "damping"))
-        umbs.append(Umbilical(
-            name=rd.string(a, table, "name", default=f"umbilical{i + 1}"),
-            stator_point=frozen(rd.array(a, table, "stator_point", (3,), dimension="length")),
-            flotor_point=frozen(rd.array(a, table, "flotor_point", (3,), dimension="length")),
-            stiffness=rd.number(a, table, "stiffness", dimension="stiffness", nonneg=True),
-            damping=rd.number(a, table, "damping", 0.0, dimension="damping", nonneg=True),
-        ))
-    _check_unique(rd, "umbilical", [u.name for u in umbs])
+    flotor, stator = _bodies(rd, doc)
+    linkages = _linkages(rd, doc)
+    variants = _variants(rd, doc)
+    accels = _accelerometers(rd, doc)
+    umbs = _umbilicals(rd, doc)
 
     model = Model(
         path=path, sha256=hashlib.sha256(raw).hexdigest(), name=name,
