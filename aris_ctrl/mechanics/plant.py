@@ -221,36 +221,17 @@ def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.nd
     ks.torque(F, (1 - d_frame) * F.express(t_d) + d_frame * ca.mtimes(RH, t_d))
 
 
-def build_plant(model: Model) -> ArisPlant:
-    """Build the nonlinear ARIS model for ``model`` (any number of linkages ≥ 1).
-
-    The 6n angles are the generalized coordinates; the speeds are the flotor twist u_s (6)
-    and the joint rates of linkages 2…n (the 6n − 6 dependent speeds).  Linkage 1's joint
-    rates follow from the twist through its chain Jacobian J_1 (its kinematic differential
-    equations); the other linkages' rates are made dependent by the velocity constraints
-    J_i q̇_i − u_s = 0 (the reference's eq. 66–71: every chain gives the flotor the same
-    velocity and angular velocity), so A_rs is the stack of J_i⁻¹ — solved block by block.
-    """
-    n_act = model.n_actuators
-    links = model.linkages
-    p0, R_H = model.home_pose()
-    q = ca.SX.sym("q", 6 * n_act)
-    u = ca.SX.sym("u", 6 * n_act)
-    t = ca.SX.sym("t")
-    w_in = ca.SX.sym("w", n_act + 12)
-    kq = ca.SX.sym("k", 6 * n_act)
-    cq = ca.SX.sym("c", 6 * n_act)
-    r_d = ca.SX.sym("r_d", 3)
-    d_frame = ca.SX.sym("d_frame")
-    f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
-    a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
-
+def _linkage_constraints(ks: kane.KaneSystem, links, q, u, R_H):
+    """Linkage 1's kinematic differential equations (its joint rates from the twist through
+    its chain Jacobian J_1) and the velocity constraints J_i q̇_i − u_s = 0 of linkages
+    2…n (A_rs = the stack of J_i⁻¹, solved block by block); returns each chain's forward
+    kinematics."""
+    n_act = len(links)
     fk = [chain_kinematics(lk, q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
     J = [_flotor_twist_map(R_H, fk[i]["R_F"], fk[i]["Fo"], q[6 * i:6 * i + 6])
          for i in range(n_act)]
 
     u_s = u[0:6]
-    ks = kane.KaneSystem(q, u, t)
     qd1 = kane.block_solve(J[0], u_s)
     # q̈_1 = J_1⁻¹ (u̇_s − J̇_1 q̇_1): differentiate J_1, not its inverse
     V = ca.SX.sym("V", 6)
@@ -264,10 +245,12 @@ def build_plant(model: Model) -> ArisPlant:
             B[rows, list(range(6))] = -ca.SX.eye(6)
             B[rows, list(range(6 * i, 6 * i + 6))] = J[i]
         ks.constrain(dependent=range(6, 6 * n_act), B=B)
-    RH = ca.SX(R_H)
-    ks.base_motion(acc_origin=ca.mtimes(RH, a_s), alpha=ca.mtimes(RH, al_s))
+    return fk
 
-    # linkages: pushrod and arm bodies, coil forces
+
+def _linkage_bodies(ks: kane.KaneSystem, links, q, f_act) -> None:
+    """The pushrod and arm of every linkage (frames by the chain table), and its coil force
+    along the stator-fixed ``coil_direction`` at A3."""
     for i, lk in enumerate(links):
         qi = q[6 * i:6 * i + 6]
         fr = {"S": ks.fixed_frame(ks.N, f"S{i + 1}", lk.R_S_Si)}
@@ -285,7 +268,13 @@ def build_plant(model: Model) -> ArisPlant:
             ks.body(f"arm{i + 1}", fr["A"], Ao, lk.arm.mass, lk.arm.inertia)
         ks.force(A3, f_act[i] * ca.SX(lk.coil_direction.reshape(3, 1)))
 
-    # flotor: orientation through linkage 1, kinematics given by the twist directly
+
+def _flotor(ks: kane.KaneSystem, model: Model, fk, u, R_H, p0, direct, kq, cq, q):
+    """The flotor (orientation through linkage 1, velocities from the twist), the direct
+    disturbance ``(f_d, t_d, r_d, d_frame)``, the joint springs and dampers and the
+    umbilicals; returns the umbilicals' potential energy."""
+    RH = ca.SX(R_H)
+    f_d, t_d, r_d, d_frame = direct
     R_F = fk[0]["R_F"]
     F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
     Fo = ks.point("Fo", fk[0]["Fo"], ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
@@ -298,14 +287,15 @@ def build_plant(model: Model) -> ArisPlant:
         delta = Pu.pos - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
         ks.force(Pu, -umb.stiffness * delta - umb.damping * Pu.vel)
         V_umb += 0.5 * umb.stiffness * ca.dot(delta, delta)
+    return V_umb
 
-    eq = ks.equations()
-    params = [w_in, kq, cq, r_d, d_frame]
-    dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
-                           ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
-    A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
-    rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
+def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb,
+                     a_s, al_s):
+    """The Functions of the 12-state: ``rhs`` (closed-form inverse kinematics → Kane's
+    reduced equations), ``inverse``, ``outputs`` and ``kinetic_energy``."""
+    links, n_act = model.linkages, model.n_actuators
+    u_s = u[0:6]
     # simulation state → angles (closed-form inverse kinematics) → dynamics
     x = ca.SX.sym("x", 12)
     p_x, R_x, kin = pose_kinematics(x, R_H, p0)
@@ -338,6 +328,48 @@ def build_plant(model: Model) -> ArisPlant:
         [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
          accel, gap],
         ["x", "w", "k", "c", "r_d", "d_frame"], list(OUTPUT_NAMES))
+    return rhs, inverse, outputs, kinetic_fun
+
+
+def build_plant(model: Model) -> ArisPlant:
+    """Build the nonlinear ARIS model for ``model`` (any number of linkages ≥ 1).
+
+    The 6n angles are the generalized coordinates; the speeds are the flotor twist u_s (6)
+    and the joint rates of linkages 2…n (the 6n − 6 dependent speeds).  Linkage 1's joint
+    rates follow from the twist through its chain Jacobian J_1 (its kinematic differential
+    equations); the other linkages' rates are made dependent by the velocity constraints
+    J_i q̇_i − u_s = 0 (the reference's eq. 66–71: every chain gives the flotor the same
+    velocity and angular velocity), so A_rs is the stack of J_i⁻¹ — solved block by block.
+    """
+    n_act = model.n_actuators
+    links = model.linkages
+    p0, R_H = model.home_pose()
+    q = ca.SX.sym("q", 6 * n_act)
+    u = ca.SX.sym("u", 6 * n_act)
+    t = ca.SX.sym("t")
+    w_in = ca.SX.sym("w", n_act + 12)
+    kq = ca.SX.sym("k", 6 * n_act)
+    cq = ca.SX.sym("c", 6 * n_act)
+    r_d = ca.SX.sym("r_d", 3)
+    d_frame = ca.SX.sym("d_frame")
+    f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
+    a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
+
+    u_s = u[0:6]
+    ks = kane.KaneSystem(q, u, t)
+    fk = _linkage_constraints(ks, links, q, u, R_H)
+    ks.base_motion(acc_origin=ca.mtimes(ca.SX(R_H), a_s), alpha=ca.mtimes(ca.SX(R_H), al_s))
+    _linkage_bodies(ks, links, q, f_act)
+    V_umb = _flotor(ks, model, fk, u, R_H, p0, (f_d, t_d, r_d, d_frame), kq, cq, q)
+    eq = ks.equations()
+    params = [w_in, kq, cq, r_d, d_frame]
+    dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
+                           ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
+    rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
+
+    rhs, inverse, outputs, kinetic_fun = _state_functions(
+        model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb, a_s, al_s)
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
                      dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates,
                      kinetic_energy=kinetic_fun, kane=eq,
