@@ -250,6 +250,48 @@ def _make_integrator(rhs_of, n_p, n_out, key_cache, key, opts):
     return F
 
 
+def _integrator_factory(plant: ArisPlant, names, inputs, n_p: int, transmission_limit: float,
+                        opts: dict):
+    """``integ(n_out)``: the (cached) integrator of the guarded ODE for these inputs — ẋ is
+    frozen past half the transmission limit, so no step goes through a singular pose."""
+    sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
+                            for k, v in (inputs or {}).items()))
+    _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
+
+    def rhs_of(x, t, P):
+        w, _ = _inputs_expr(names, inputs, t)
+        xdot = plant.rhs(x, w, *plant.split_parameters(P))
+        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+        return ca.if_else(tau > 0.5 * transmission_limit, xdot, ca.MX.zeros(12))
+
+    cache = plant.info.setdefault("_integrators", {})
+
+    def integ(n_out):
+        return _make_integrator(rhs_of, n_p, n_out, cache,
+                                (sig_spec, n_out, transmission_limit,
+                                 tuple(sorted(opts.items()))), opts)
+
+    return integ
+
+
+def _chunk_end(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
+    """End index of the next chunk from ``i``: at most ``chunk`` uniformly spaced outputs,
+    not straddling a signal breakpoint."""
+    N = len(t_grid)
+    j = min(N - 1, i + chunk)
+    dt0 = t_grid[i + 1] - t_grid[i]
+    jj = i + 1
+    while jj < j and abs((t_grid[jj + 1] - t_grid[jj]) - dt0) <= 1e-9 * max(1.0, dt0):
+        jj += 1
+    j = jj
+    inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
+    if inside:
+        j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
+        if t_grid[j] > min(inside) and j > i + 1:
+            j -= 1
+    return j
+
+
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
              transmission_limit: float = TRANSMISSION_LIMIT, on_full_extension: str = "stop",
@@ -289,25 +331,8 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     plant = compiled_plant(plant)  # C when a compiler exists (ARIS_CTRL_COMPILE=0: never)
     names = plant.input_names
     p_num = plant.parameters(stiffness, damping, dist_point, dist_frame)
-    sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
-                            for k, v in (inputs or {}).items()))
-    _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
-
-    def rhs_of(x, t, P):
-        w, _ = _inputs_expr(names, inputs, t)
-        xdot = plant.rhs(x, w, *plant.split_parameters(P))
-        # frozen (ẋ = 0) past half the limit: never integrate through a singular pose
-        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
-        return ca.if_else(tau > 0.5 * transmission_limit, xdot, ca.MX.zeros(12))
-
-    cache = plant.info.setdefault("_integrators", {})
-    opts = integrator_options or {}
-
-    def integ(n_out):
-        return _make_integrator(rhs_of, len(p_num), n_out, cache,
-                                (sig_spec, n_out, transmission_limit,
-                                 tuple(sorted(opts.items()))), opts)
-
+    integ = _integrator_factory(plant, names, inputs, len(p_num), transmission_limit,
+                                integrator_options or {})
     xs = [x0]
     event = None
     breaks = set()
@@ -321,18 +346,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
         raise FullExtensionError(f"initial state is at full extension of actuator "
                                  f"{int(np.argmin(np.abs(tau0))) + 1}")
     while i < N - 1:
-        # a chunk of uniformly spaced outputs that does not straddle a signal breakpoint
-        j = min(N - 1, i + chunk)
-        dt0 = t_grid[i + 1] - t_grid[i]
-        jj = i + 1
-        while jj < j and abs((t_grid[jj + 1] - t_grid[jj]) - dt0) <= 1e-9 * max(1.0, dt0):
-            jj += 1
-        j = jj
-        inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
-        if inside:
-            j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
-            if t_grid[j] > min(inside) and j > i + 1:
-                j -= 1
+        j = _chunk_end(t_grid, i, chunk, breaks)
         n = j - i
         try:
             out = integ(n)(x0=xs[-1], p=np.r_[t_grid[i], t_grid[j] - t_grid[i], p_num])
