@@ -1,1 +1,2 @@
-"""Analysis: simulation, linearization and modal analysis of the plant."""
+"""Analysis of the nonlinear plant: simulation (:mod:`.simulate`), its Functions compiled to
+C (:mod:`.compiled`), exact linearization (:mod:`.linearize`), modal analysis (:mod:`.modes`)."""

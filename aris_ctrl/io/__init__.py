@@ -1,1 +1,2 @@
-"""Input/output: linear-model export, gain files, the C controller export."""
+"""Input/output: linear models to .mat/.npz (:mod:`.export`), gain files (:mod:`.gains`), a
+discrete controller as standalone C (:mod:`.controller_c`)."""

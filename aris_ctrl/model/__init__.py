@@ -1,1 +1,2 @@
-"""Model data: the validated physical data classes and the model-file reader."""
+"""Model data: the validated physical data classes (:mod:`.data`) and the model-file
+reader (:mod:`.reader`)."""

@@ -1,1 +1,2 @@
-"""Numerics: compile a CasADi Function to C; the on-disk model cache."""
+"""Numerics, with nothing ARIS-specific: compile a CasADi Function to C (:mod:`.codegen`),
+the cache folder and entries of serialized Functions (:mod:`.cache`)."""

@@ -1,1 +1,1 @@
-"""Reports: the design report and the matplotlib views."""
+"""Reports: the design report folder (:mod:`.report`) and the matplotlib views (:mod:`.views`)."""
