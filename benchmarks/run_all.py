@@ -711,34 +711,32 @@ def _report_summary(R: dict) -> list[str]:
 def _report_build(R: dict) -> list[str]:
     """The build section."""
     b = R["build"]
-    L: list[str] = []
-    L += ["## Build", "",
-          f"`build_plant` of the nominal model ({b['n_q']} coordinates, {b['n_bodies']} "
-          f"bodies, 42 velocity constraints), fresh process, median of {len(b['runs'])}: "
-          f"{fmt_t(b['build_s'])}, of which Kane's equations (`KaneSystem.equations`: "
-          f"partial velocities, A_rs by eight 6 × 6 block solves, Fr + Fr*) "
-          f"{fmt_t(b.get('kane_equations_s'))} and the construction of the CasADi Functions "
-          f"(sorting the expression graphs, common-subexpression elimination of the "
-          f"right-hand side) {fmt_t(b.get('functions_s'))}; peak RSS "
-          f"{b.get('peak_rss_mb') or 0:.0f} MB.  Against SymPy the build is bounded by that "
-          "Function construction: the derivation itself is several hundred times faster.",
-          ""]
+    L = ["## Build", "",
+         f"`build_plant` of the nominal model ({b['n_q']} coordinates, {b['n_bodies']} "
+         f"bodies, 42 velocity constraints), fresh process, median of {len(b['runs'])}: "
+         f"{fmt_t(b['build_s'])}, of which Kane's equations (`KaneSystem.equations`: "
+         f"partial velocities, A_rs by eight 6 × 6 block solves, Fr + Fr*) "
+         f"{fmt_t(b.get('kane_equations_s'))} and the construction of the CasADi Functions "
+         f"(sorting the expression graphs, common-subexpression elimination of the "
+         f"right-hand side) {fmt_t(b.get('functions_s'))}; peak RSS "
+         f"{b.get('peak_rss_mb') or 0:.0f} MB.  Against SymPy the build is bounded by that "
+         "Function construction: the derivation itself is several hundred times faster.",
+         ""]
     return L
 
 
 def _report_sympy(R: dict) -> list[str]:
     """aris-ctrl against SymPy's KanesMethod."""
     sym = R.get("sympy") or {}
-    L: list[str] = []
-    L += ["## aris-ctrl against SymPy's KanesMethod", "",
-          "The same ARIS model — the nominal file's first N linkages, with its umbilicals — "
-          "derived by `sympy.physics.mechanics.KanesMethod` (`benchmarks/sympy_model.py`: "
-          "`ReferenceFrame.orient_axis` for the SIMPROT chain, `RigidBody` for pushrods, arms "
-          "and flotor, joint springs and dampers as equal-and-opposite torque pairs, "
-          "`u_dependent` and `velocity_constraints` for N > 1) and by `build_plant`, each in "
-          "its own process (wall time; peak RSS from `getrusage`, or `VmHWM` when SymPy is "
-          "stopped at the cap).  aris-ctrl's figure also builds the reduced right-hand side, "
-          "inverse kinematics and outputs; SymPy's is the derivation of M and f only.", ""]
+    L = ["## aris-ctrl against SymPy's KanesMethod", "",
+         "The same ARIS model — the nominal file's first N linkages, with its umbilicals — "
+         "derived by `sympy.physics.mechanics.KanesMethod` (`benchmarks/sympy_model.py`: "
+         "`ReferenceFrame.orient_axis` for the SIMPROT chain, `RigidBody` for pushrods, arms "
+         "and flotor, joint springs and dampers as equal-and-opposite torque pairs, "
+         "`u_dependent` and `velocity_constraints` for N > 1) and by `build_plant`, each in "
+         "its own process (wall time; peak RSS from `getrusage`, or `VmHWM` when SymPy is "
+         "stopped at the cap).  aris-ctrl's figure also builds the reduced right-hand side, "
+         "inverse kinematics and outputs; SymPy's is the derivation of M and f only.", ""]
     if sym:
         L += [compare_sympy.table(sym), "",
               f"SymPy capped at {sym['cap_s'] / 60:.0f} min per size. *What was compared*: "
@@ -762,16 +760,15 @@ def _report_sympy(R: dict) -> list[str]:
 def _report_rhs(R: dict) -> list[str]:
     """The right-hand side: instructions, evaluation cost, what bounds it."""
     e = R["eval"]
-    L: list[str] = []
-    L += ["## Right-hand side", "",
-          "| function | instructions | per evaluation (batch) | per call from Python |",
-          "|---|---:|---:|---:|",
-          f"| `plant.rhs`, interpreted | {e['instructions']['rhs']} | "
-          f"{fmt_t(e['rhs_interpreted'])} | {fmt_t(e['rhs_interpreted_call'])} |",
-          f"| guarded rhs (the simulator's ODE: rhs + full-extension guard, one inverse "
-          f"kinematics), interpreted | "
-          f"{e['instructions']['guarded rhs (rhs + guard, one IK)']} | "
-          f"{fmt_t(e['guarded_interpreted'])} | — |"]
+    L = ["## Right-hand side", "",
+         "| function | instructions | per evaluation (batch) | per call from Python |",
+         "|---|---:|---:|---:|",
+         f"| `plant.rhs`, interpreted | {e['instructions']['rhs']} | "
+         f"{fmt_t(e['rhs_interpreted'])} | {fmt_t(e['rhs_interpreted_call'])} |",
+         f"| guarded rhs (the simulator's ODE: rhs + full-extension guard, one inverse "
+         f"kinematics), interpreted | "
+         f"{e['instructions']['guarded rhs (rhs + guard, one IK)']} | "
+         f"{fmt_t(e['guarded_interpreted'])} | — |"]
     if e.get("compiled"):
         bi = e.get("build_info") or {}
         L.append(f"| guarded rhs, compiled (`gcc -O2`, the default) | same | "
@@ -810,18 +807,17 @@ def _report_rhs(R: dict) -> list[str]:
 def _report_simulation(R: dict) -> list[str]:
     """The simulation: scenarios, the ODE alone, a profile."""
     s = R["sim"]
-    L: list[str] = []
-    L += ["## Simulation", "",
-          "`simulate(plant, linspace(0, 10, 1001), {'fd_x': 1 lbf}, stiffness=low)` on the "
-          "paper's model (no umbilicals), warm (integrators cached), and figure 1's 0.2-rad/s "
-          "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
-                       if s["simulate_uses_codegen"] else
-                       "The simulator does not use compiled code yet: *compiled* is "
-                       "`simulate(compiled.compiled_plant(plant), …)` (rhs, inverse "
-                       "kinematics and outputs compiled; the change proposed for "
-                       "`simulate.py` does exactly this)."), "",
-          "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
-          "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
+    L = ["## Simulation", "",
+         "`simulate(plant, linspace(0, 10, 1001), {'fd_x': 1 lbf}, stiffness=low)` on the "
+         "paper's model (no umbilicals), warm (integrators cached), and figure 1's 0.2-rad/s "
+         "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
+                      if s["simulate_uses_codegen"] else
+                      "The simulator does not use compiled code yet: *compiled* is "
+                      "`simulate(compiled.compiled_plant(plant), …)` (rhs, inverse "
+                      "kinematics and outputs compiled; the change proposed for "
+                      "`simulate.py` does exactly this)."), "",
+         "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
+         "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
     for name in ("fig2", "fig1"):
         for mode in ("interpreted", "compiled"):
             r = s.get(f"{name}_{mode}")
@@ -859,17 +855,16 @@ def _report_simulation(R: dict) -> list[str]:
 def _report_linearization(R: dict) -> list[str]:
     """The linearization."""
     lin = R["linearization"]
-    L: list[str] = []
-    L += ["## Linearization", "",
-          f"`linearize(plant)` at home: first call {fmt_t(lin['first_call_s'])} (builds the "
-          f"SX Jacobian of ẋ and y, {lin['instructions']} instructions), then "
-          f"{fmt_t(lin['warm_s'])} per call; the Jacobian function alone "
-          f"{fmt_t(lin['jacobian_eval_interpreted_s'])} interpreted"
-          + (f", {fmt_t(lin['jacobian_eval_compiled_s'])} compiled"
-             if lin.get("jacobian_eval_compiled_s") else
-             " (compiled: `codegen.compiled_linearization`, not built here — its C takes "
-             "many minutes of `gcc -O2` at this size; `run_all.py --compile-linearization` "
-             "builds it)") + ".", ""]
+    L = ["## Linearization", "",
+         f"`linearize(plant)` at home: first call {fmt_t(lin['first_call_s'])} (builds the "
+         f"SX Jacobian of ẋ and y, {lin['instructions']} instructions), then "
+         f"{fmt_t(lin['warm_s'])} per call; the Jacobian function alone "
+         f"{fmt_t(lin['jacobian_eval_interpreted_s'])} interpreted"
+         + (f", {fmt_t(lin['jacobian_eval_compiled_s'])} compiled"
+            if lin.get("jacobian_eval_compiled_s") else
+            " (compiled: `codegen.compiled_linearization`, not built here — its C takes "
+            "many minutes of `gcc -O2` at this size; `run_all.py --compile-linearization` "
+            "builds it)") + ".", ""]
     return L
 
 
@@ -910,31 +905,30 @@ def _report_closed_loop(R: dict) -> list[str]:
 
 def _closed_loop_runs(cl: dict, ref: dict, h: float, n_s: int) -> list[str]:
     """The table of the closed-loop runs."""
-    L: list[str] = []
-    L += ["## Closed-loop validation", "",
-          f"`validate_design`'s broadband run of `designs/{DESIGN}`, "
-          f"{cl['duration_s']:.0f} s of it (the design file's run is "
-          f"{ref.get('design_duration_s', float('nan')):g} s): the discrete controller "
-          f"`synthesis.discretize(Kc, {h:g}, \"{ref.get('discretization', '?')}\")` "
-          f"({ref.get('n_controller_states', '?')} states; `{ref.get('method', '?')}` "
-          "synthesis) in `simulate_closed_loop`'s sampled loop — per "
-          f"{h * 1e3:g}-ms sample the measurement plus the sensors' noise "
-          "(`measurement_noise`), the controller's difference equation, the coil lags "
-          "exact under the held command and the plant by one RK4 step, all in one CasADi "
-          f"`mapaccum` over the {n_s} samples, then the outputs evaluated at every "
-          "sample — from the inertial start (`inertial_start`), under the ISS-like "
-          "stator acceleration (`iss_like_stator_acceleration`, the design file's factor "
-          "and seed).  Each mode in its own child process, capped at "
-          f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
-          "*compiled*: `compiled=True`, what `validate_design` passes "
-          "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
-          "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
-          "Before the run, not in its time: model, plant, linearization and design plant "
-          f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
-          f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
-          "per sample | of which inputs | compile (once) | largest gap | largest coil "
-          "force | smallest transmission |",
-          "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
+    L = ["## Closed-loop validation", "",
+         f"`validate_design`'s broadband run of `designs/{DESIGN}`, "
+         f"{cl['duration_s']:.0f} s of it (the design file's run is "
+         f"{ref.get('design_duration_s', float('nan')):g} s): the discrete controller "
+         f"`synthesis.discretize(Kc, {h:g}, \"{ref.get('discretization', '?')}\")` "
+         f"({ref.get('n_controller_states', '?')} states; `{ref.get('method', '?')}` "
+         "synthesis) in `simulate_closed_loop`'s sampled loop — per "
+         f"{h * 1e3:g}-ms sample the measurement plus the sensors' noise "
+         "(`measurement_noise`), the controller's difference equation, the coil lags "
+         "exact under the held command and the plant by one RK4 step, all in one CasADi "
+         f"`mapaccum` over the {n_s} samples, then the outputs evaluated at every "
+         "sample — from the inertial start (`inertial_start`), under the ISS-like "
+         "stator acceleration (`iss_like_stator_acceleration`, the design file's factor "
+         "and seed).  Each mode in its own child process, capped at "
+         f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
+         "*compiled*: `compiled=True`, what `validate_design` passes "
+         "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
+         "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
+         "Before the run, not in its time: model, plant, linearization and design plant "
+         f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
+         f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
+         "per sample | of which inputs | compile (once) | largest gap | largest coil "
+         "force | smallest transmission |",
+         "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
     for mode in ("interpreted", "compiled"):
         r = cl.get(mode) or {}
         comp = "—"
