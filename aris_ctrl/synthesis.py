@@ -43,6 +43,7 @@ import numpy as np
 
 from .design_plant import DesignPlant
 from .errors import SynthesisError
+from .scaling import balanced, scale_plant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
            "synthesize", "hinf_norm", "h2_norm", "METHODS", "discretize", "stability_margins",
@@ -102,24 +103,27 @@ class SynthesisResult:
 
 # --------------------------------------------------------------------------- norms
 def hinf_norm(sys: ct.StateSpace, tol: float = 1e-8) -> float:
-    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance."""
+    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance, on the
+    balanced realisation (:func:`aris_ctrl.scaling.balanced`)."""
     if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
         return math.inf
     if sys.nstates == 0:
         return float(np.linalg.norm(sys.D, 2))
-    return float(ct.system_norm(sys, p="inf", tol=tol, print_warning=False))
+    return float(ct.system_norm(balanced(sys), p="inf", tol=tol, print_warning=False))
 
 
 def h2_norm(sys: ct.StateSpace) -> float:
-    """H2 norm (``inf`` when unstable or with a direct feedthrough)."""
+    """H2 norm (``inf`` when unstable or with a direct feedthrough): slycot ab13bd on the
+    balanced realisation.  (A controllability-Gramian Lyapunov solve on the raw ARIS closed
+    loop, eigenvector condition 6e16, was 0.7 % off; balanced, the Gramian, the observability
+    Gramian and ab13bd agree to 1e-7.)"""
     if np.any(sys.D != 0):
         return math.inf
-    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
+    if sys.nstates == 0:
+        return 0.0
+    if np.max(np.linalg.eigvals(sys.A).real) >= 0:
         return math.inf
-    import scipy.linalg
-
-    Wc = scipy.linalg.solve_continuous_lyapunov(sys.A, -sys.B @ sys.B.T)
-    return float(np.sqrt(max(np.trace(sys.C @ Wc @ sys.C.T), 0.0)))
+    return float(ct.system_norm(balanced(sys), p=2))
 
 
 def _blocks(P: ct.StateSpace, nmeas: int, ncon: int):
@@ -211,14 +215,15 @@ def lqr(dp: DesignPlant) -> SynthesisResult:
     achieved H2 norm.
     """
     t0 = time.perf_counter()
-    A, B1, B2, *_, Q, R, N = _lq_weights(dp)
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same cost, well-scaled data (see scaling)
+    A, B1, B2, C1, _C2, _D11, D12, *_ = sp.blocks()
     try:
-        K, S, _E = ct.lqr(A, B2, Q, R, N)
+        K, S, _E = ct.lqr(A, B2, C1.T @ C1, D12.T @ D12, C1.T @ D12)
     except Exception as exc:  # noqa: BLE001 - slycot/scipy raise several types
         raise SynthesisError(f"lqr: {exc}", status=str(exc), method="lqr") from exc
     n = A.shape[0]
-    Kc = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((dp.ncon, 0)), -K)
-    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1), 0.0)))
+    Kc = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((dp.ncon, 0)), -sp.state_gain(K))
+    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1), 0.0)))  # invariant under the scaling
     return _finish(dp, "lqr", Kc, cost, t0, {"solver": "control.lqr", "status": "ok"}, "2",
                    state_feedback=True)
 
@@ -232,7 +237,9 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     """
     t0 = time.perf_counter()
     check_well_posed(dp, "lqg")
-    A, B1, B2, C1, C2, D11, D12, D21, D22, Q, R, N = _lq_weights(dp)
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same closed loops, well-scaled data
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = sp.blocks()
+    Q, R, N = C1.T @ C1, D12.T @ D12, C1.T @ D12
     try:
         K, S, _ = ct.lqr(A, B2, Q, R, N)
         cross = B1 @ D21.T
@@ -244,7 +251,7 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
     Ak = A - B2 @ K - L @ C2 + L @ D22 @ K
-    Kc = ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas)))
+    Kc = sp.controller(ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas))))
     cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1) + np.trace(R @ K @ Pf @ K.T), 0.0)))
     return _finish(dp, "lqg", Kc, cost, t0,
                    {"solver": "control.lqr + control.lqe", "status": "ok"}, "2")
@@ -255,10 +262,11 @@ def h2(dp: DesignPlant) -> SynthesisResult:
     t0 = time.perf_counter()
     check_well_posed(dp, "h2")
     try:
-        K = ct.h2syn(dp.P, dp.nmeas, dp.ncon)
+        sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same closed loops, well-scaled data
+        K = sp.controller(ct.ss(ct.h2syn(sp.P, dp.nmeas, dp.ncon)))
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"h2syn: {exc}", status=str(exc), method="h2") from exc
-    res = _finish(dp, "h2", ct.ss(K), None, t0, {"solver": "control.h2syn", "status": "ok"},
+    res = _finish(dp, "h2", K, None, t0, {"solver": "control.h2syn", "status": "ok"},
                   "2")
     res.gamma = res.h2  # h2syn reports no cost of its own
     return res
@@ -284,7 +292,8 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
 
     t0 = time.perf_counter()
     check_well_posed(dp, "hinf")
-    P = dp.P
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # γ-invariant scalings, well-scaled data
+    P = sp.P
     g = gamma0 if gamma0 is not None else 100.0
     last = None
     for _ in range(12):
@@ -321,7 +330,7 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
         gam = g_try
         info["suboptimality"] = gam / info["gamma_optimal"]
     Ak, Bk, Ck, Dk = out[1], out[2], out[3], out[4]
-    K = ct.ss(Ak, Bk, Ck, Dk)
+    K = sp.controller(ct.ss(Ak, Bk, Ck, Dk))
     return _finish(dp, "hinf", K, gam, t0, info, "inf")
 
 

@@ -91,7 +91,11 @@ def test_riccati_hinf_reports_achieved_norm(hinf_plant):
     sweep = max(np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w)))
     assert sweep <= r.hinf * (1 + 1e-6) and sweep >= r.hinf * 0.99
     assert r.hinf >= r.solver["gamma_optimal"] * 0.999
-    assert r.gamma == pytest.approx(1.05 * r.solver["gamma_optimal"], rel=1e-9)
+    # the central controller at 1.05 γ_opt, or — where sb10ad's accuracy tests reject that
+    # γ — at the first of 1.05 · 1.1^j γ_opt they accept (the documented retry)
+    s = r.solver["suboptimality"]
+    assert r.gamma == pytest.approx(s * r.solver["gamma_optimal"], rel=1e-12)
+    assert any(s == pytest.approx(1.05 * 1.1 ** j, rel=1e-12) for j in range(6))
 
 
 def test_lmi_matches_gamma_and_beats_riccati(compact_plant):
