@@ -78,6 +78,9 @@ class ScaledPlant:
         The diagonal of ``S_y``.
     omega0 : float
         The frequency scale ω₀ (rad/s; 1 when not frequency-scaled).
+    modal : ndarray, shape (n, n), or None
+        With ``modal=True``: the block-diagonalising similarity ``V`` applied before the
+        balancing, so that ``x = √ω₀ · V T x_s``.
     """
 
     P: ct.StateSpace
@@ -87,6 +90,7 @@ class ScaledPlant:
     su: np.ndarray
     sy: np.ndarray
     omega0: float = 1.0
+    modal: np.ndarray | None = None
 
     def controller(self, Ks: ct.StateSpace) -> ct.StateSpace:
         """The controller for the original plant, ``K(s) = S_u K_s(s/ω₀) S_y``."""
@@ -102,7 +106,8 @@ class ScaledPlant:
     def state_gain(self, Fs: np.ndarray) -> np.ndarray:
         """The state-feedback gain on the original states: ``u_s = F_s x_s`` is
         ``u = S_u F_s T⁻¹ x · √ω₀``."""
-        return (self.su[:, None] * np.asarray(Fs) / self.t[None, :]) * math.sqrt(self.omega0)
+        F = (self.su[:, None] * np.asarray(Fs) / self.t[None, :]) * math.sqrt(self.omega0)
+        return F if self.modal is None else np.linalg.solve(self.modal.T, F.T).T
 
     def blocks(self):
         """``A, B1, B2, C1, C2, D11, D12, D21, D22`` of the scaled plant."""
@@ -114,7 +119,8 @@ class ScaledPlant:
 
 def scale_plant(P: ct.StateSpace, nmeas: int, ncon: int, *, io: bool = True,
                 balance: bool = True, frequency: bool = False,
-                omega0: float | None = None) -> ScaledPlant:
+                omega0: float | None = None, modal: bool = False,
+                modal_condmax: float = 1e4) -> ScaledPlant:
     """A well-scaled realisation of the generalized plant ``P`` with the same norms.
 
     Parameters
@@ -135,6 +141,13 @@ def scale_plant(P: ct.StateSpace, nmeas: int, ncon: int, *, io: bool = True,
     omega0 : float, optional
         ω₀ in rad/s; default the geometric mean of the nonzero pole magnitudes, rounded to a
         power of two.
+    modal : bool
+        First bring A to a block-diagonal real Schur form, eigenvalues sorted
+        (:func:`control.bdschur`, slycot ``mb03rd``, blocks merged until the similarity's
+        condition number is at most ``modal_condmax``).  This form depends on the plant, not
+        on the realisation it was given in (up to rotations inside a block of repeated
+        eigenvalues): the LMIs then see the same data whatever coordinates the plant came in.
+        Not exact to rounding (the similarity is not a power of two).
 
     Returns
     -------
@@ -155,6 +168,11 @@ def scale_plant(P: ct.StateSpace, nmeas: int, ncon: int, *, io: bool = True,
         D[:, nw:] *= su[None, :]
         C[nz:] *= sy[:, None]
         D[nz:] *= sy[:, None]
+    V = None
+    if modal and n:
+        A, V, _blk = ct.bdschur(A, condmax=modal_condmax, sort="continuous")
+        B = np.linalg.solve(V, B)
+        C = C @ V
     t = np.ones(n)
     if balance and n:
         from slycot import tb01id
@@ -175,7 +193,7 @@ def scale_plant(P: ct.StateSpace, nmeas: int, ncon: int, *, io: bool = True,
         r = math.sqrt(w0)
         A, B, C = A / w0, B / r, C / r
     Ps = ct.ss(A, B, C, D)
-    return ScaledPlant(P=Ps, nmeas=nmeas, ncon=ncon, t=t, su=su, sy=sy, omega0=w0)
+    return ScaledPlant(P=Ps, nmeas=nmeas, ncon=ncon, t=t, su=su, sy=sy, omega0=w0, modal=V)
 
 
 def balanced(sys: ct.StateSpace) -> ct.StateSpace:

@@ -443,7 +443,18 @@ def hinf_lmi_state(dp: DesignPlant, gamma_slack: float = 5e-4, eps: float = 1e-8
 def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bool = False,
              exact_gamma: bool = False, eps: float = 1e-8,
              time_limit: float = 600.0) -> SynthesisResult:
-    """H∞ output feedback by LMIs (Scherer, Gahinet & Chilali's change of variables).
+    """H∞ output feedback by LMIs.
+
+    By default (``strictly_proper=False``) the projection form of Gahinet & Apkarian with a
+    verified, rounding-independent reconstruction (:func:`aris_ctrl.lmi.hinf_projection`:
+    γ* first, then a centred solution at ``(1 + δ)γ*``, the controller from the closed-loop
+    LMI's explicit solution, checked on the plant, δ raised 1 % → 2 % → … → 16 % on
+    failure); ``gamma`` is the γ the controller was built for, ``solver["gamma_star"]``
+    (also ``"gamma_optimal"``) the LMI optimum.  ``coupling_margin``, ``exact_gamma`` and
+    ``eps`` apply to the change-of-variables route only.
+
+    ``strictly_proper=True`` (``D_K = 0``) uses Scherer, Gahinet & Chilali's change of
+    variables:
 
     Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
 
@@ -468,6 +479,12 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
     import cvxpy as cp
 
     t0 = time.perf_counter()
+    if not strictly_proper:
+        from .lmi import hinf_projection
+
+        check_well_posed(dp, "hinf_lmi", need_regular=False)
+        K, gam, info = hinf_projection(dp.P, dp.nmeas, dp.ncon, time_limit=time_limit)
+        return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
     Ps, _sc, w0 = _scaled(dp.P)
     A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(Ps, dp.nmeas, dp.ncon)
     if np.any(D22 != 0):

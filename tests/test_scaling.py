@@ -7,20 +7,8 @@ import numpy as np
 import pytest
 
 from aris_ctrl import synthesis as syn
-from aris_ctrl.design_plant import ActuatorData, DesignPlant, SensorData, Weights
+from aris_ctrl.lmi import design_plant_from_ss
 from aris_ctrl.scaling import balanced, scale_plant
-
-
-def generic_design_plant(P: ct.StateSpace, ny: int, nu: int) -> DesignPlant:
-    """A :class:`DesignPlant` around any generalized plant (generic signal names)."""
-    nw, nz = P.ninputs - nu, P.noutputs - ny
-    return DesignPlant(P=P, nmeas=ny, ncon=nu, w_names=tuple(f"w{i}" for i in range(nw)),
-                       u_names=tuple(f"u{i}" for i in range(nu)),
-                       z_names=tuple(f"z{i}" for i in range(nz)),
-                       y_names=tuple(f"y{i}" for i in range(ny)), linear=P,
-                       measurement_names=(), command_names=(), S_y=np.eye(ny), S_u=np.eye(nu),
-                       actuators=ActuatorData(), sensors=SensorData(), disturbance=None,
-                       weights=Weights(), info={"nw": nw, "nz": nz})
 
 
 def _badly_scaled(seed=0, n=6, nw=2, nu=2, nz=3, ny=2):
@@ -105,7 +93,7 @@ def test_lq_methods_agree_on_a_badly_scaled_plant():
     import scipy.linalg
 
     P, ny, nu = _badly_scaled(4)
-    dp = generic_design_plant(P, ny, nu)
+    dp = design_plant_from_ss(P, ny, nu)
     lq = syn.lqr(dp)
     assert lq.h2 == pytest.approx(lq.gamma, rel=1e-8)
     nw, nz = P.ninputs - nu, P.noutputs - ny

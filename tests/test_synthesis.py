@@ -19,6 +19,7 @@ from aris_ctrl.design_plant import (
 )
 from aris_ctrl.designfile import design_plant, designs_dir, load_design
 from aris_ctrl.errors import SynthesisError
+from aris_ctrl.lmi import design_plant_from_ss
 
 
 @pytest.fixture(scope="module")
@@ -98,15 +99,91 @@ def test_riccati_hinf_reports_achieved_norm(hinf_plant):
     assert any(s == pytest.approx(1.05 * 1.1 ** j, rel=1e-12) for j in range(6))
 
 
-def test_lmi_matches_gamma_and_beats_riccati(compact_plant):
-    """The LMI controller achieves its γ (0.1 %) and is no worse than the Riccati one."""
-    ric = syn.hinf(compact_plant)
-    lmi = syn.hinf_lmi(compact_plant)
+@pytest.fixture(scope="module")
+def compact_riccati(compact_plant):
+    return syn.hinf(compact_plant)
+
+
+@pytest.fixture(scope="module")
+def compact_lmi(compact_plant):
+    return syn.hinf_lmi(compact_plant)
+
+
+def test_lmi_matches_gamma_and_beats_riccati(compact_plant, compact_riccati, compact_lmi):
+    """The LMI controller is verified: stabilising, its achieved norm within the γ it was
+    built for, and within 0.5 % of the optimum — which the Riccati route's own controller
+    reaches on this plant (so the optimum is known), and which neither method beats."""
+    ric, lmi = compact_riccati, compact_lmi
+    gopt = ric.solver["gamma_optimal"]
+    assert ric.hinf == pytest.approx(gopt, rel=1e-4)  # on this plant sb10ad's claim holds
     assert lmi.solver["status"] == "optimal"
-    assert abs(lmi.hinf - lmi.gamma) <= 1e-3 * lmi.gamma
-    assert lmi.hinf <= ric.hinf * (1 + 1e-3)
-    # python-control's routine may claim a γ its controller does not reach: never trusted
-    assert ric.hinf >= ric.gamma * (1 - 1e-6) or ric.hinf <= ric.gamma
+    assert lmi.solver["max_closed_loop_real_part"] < 0
+    assert lmi.hinf <= lmi.gamma * (1 + 1e-3)
+    assert gopt * (1 - 1e-4) <= lmi.hinf <= gopt * 1.005
+    assert lmi.solver["gamma_star"] >= gopt * (1 - 1e-3)  # the LMI optimum is not below it
+    # gain files carry the optimum each method found
+    assert lmi.solver["gamma_optimal"] == lmi.solver["gamma_star"]
+
+
+def _perturbed(P: ct.StateSpace, nmeas: int, ncon: int, seed: int):
+    """The same problem in other coordinates: a random state similarity (orthogonal times
+    diag(10^U(−1, 1))), the w, u, z and y signals reordered within their groups, and every
+    entry of the data multiplied by (1 + 1e-9 ε), ε standard normal."""
+    rng = np.random.default_rng(seed)
+    n = P.nstates
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    T = Q @ np.diag(10.0 ** rng.uniform(-1, 1, n))
+    Ti = np.linalg.inv(T)
+    nw, nz = P.ninputs - ncon, P.noutputs - nmeas
+    pin = np.concatenate([rng.permutation(nw), nw + rng.permutation(ncon)])
+    pout = np.concatenate([rng.permutation(nz), nz + rng.permutation(nmeas)])
+    data = (Ti @ P.A @ T, (Ti @ P.B)[:, pin], (P.C @ T)[pout], P.D[pout][:, pin])
+    return [M * (1 + 1e-9 * rng.standard_normal(M.shape)) for M in data]
+
+
+_PERTURBED_RUN = """
+import json, sys
+import numpy as np, control as ct
+from aris_ctrl import synthesis as syn
+from aris_ctrl.lmi import design_plant_from_ss
+d = np.load(sys.argv[1])
+P = ct.ss(d["A"], d["B"], d["C"], d["D"])
+ny, nu = int(d["nmeas"]), int(d["ncon"])
+r = syn.hinf_lmi(design_plant_from_ss(P, ny, nu))
+print(json.dumps({"hinf": r.hinf, "gamma": r.gamma,
+                  "max_re": r.solver["max_closed_loop_real_part"]}))
+"""
+
+
+def test_lmi_controller_does_not_depend_on_the_realisation(compact_plant, compact_riccati,
+                                                          compact_lmi, tmp_path):
+    """Issue 14: the reconstruction failed on an Intel machine (a destabilising controller
+    at the right γ).  The same problem under perturbations that must not matter — a random
+    state similarity, reordered signals, 1e-9 relative noise, and (in a subprocess) another
+    OpenBLAS kernel — always gives a stabilising controller within 0.5 % of γ_opt."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    gopt = compact_riccati.solver["gamma_optimal"]
+    P, ny, nu = compact_plant.P, compact_plant.nmeas, compact_plant.ncon
+    achieved = [compact_lmi.hinf]
+    A, B, C, D = _perturbed(P, ny, nu, 1)
+    r = syn.hinf_lmi(design_plant_from_ss(ct.ss(A, B, C, D), ny, nu))
+    assert r.solver["max_closed_loop_real_part"] < 0 and r.hinf <= r.gamma * (1 + 1e-3)
+    achieved.append(r.hinf)
+    A, B, C, D = _perturbed(P, ny, nu, 2)
+    f = tmp_path / "perturbed.npz"
+    np.savez(f, A=A, B=B, C=C, D=D, nmeas=ny, ncon=nu)
+    env = {**os.environ, "OPENBLAS_CORETYPE": "Haswell", "OPENBLAS_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", _PERTURBED_RUN, str(f)], env=env,
+                         capture_output=True, text=True, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["max_re"] < 0 and res["hinf"] <= res["gamma"] * (1 + 1e-3)
+    achieved.append(res["hinf"])
+    # (the perturbed plants' norms differ from the nominal one's by ~1e-9 only)
+    assert all(gopt * (1 - 1e-4) <= h <= gopt * 1.005 for h in achieved), achieved
 
 
 def test_lq_family(hinf_plant):
@@ -171,7 +248,9 @@ def test_toy_lmi_equals_riccati():
     dp = _toy_dp(_toy(unstable_hidden=False))
     lmi = syn.hinf_lmi(dp, exact_gamma=True)
     ric = syn.hinf(dp)
-    assert abs(lmi.hinf - lmi.gamma) <= 1e-3 * lmi.gamma
+    assert lmi.hinf <= lmi.gamma * (1 + 1e-3)
     assert lmi.hinf <= ric.hinf * (1 + 1e-3)
     assert lmi.solver["gamma_star"] <= lmi.gamma
+    # within 2 % of the optimum, which sb10ad's bisection brackets from below
+    assert ric.solver["gamma_optimal"] * (1 - 1e-3) <= lmi.hinf <= lmi.solver["gamma_star"] * 1.02
     assert lmi.solver["status"] == "optimal" and math.isfinite(lmi.hinf)
