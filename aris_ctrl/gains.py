@@ -4,8 +4,9 @@ A gain file ``designs/out/NAME.{npz,mat,json}`` holds the discrete controller
 ``x[k+1] = A x[k] + B y[k]``, ``u[k] = C x[k] + D y[k]`` with ``y`` the physical
 measurements (accelerometer heads ft/s², F axes; coil gaps ft) and ``u`` the coil current
 commands (A), its sample time, the signal names, and the provenance: the model and design
-files' SHA-256, the toolbox's and libraries' versions, the method, γ (claimed and achieved)
-and the stability margins.  The three files are written whole (temporary file, then rename)
+files' SHA-256, the toolbox's and libraries' versions, the method, γ (claimed and achieved;
+``gamma_optimal``: the optimum the method found — sb10ad's bisection bound, the LMI's γ* —
+or null for the H2 family) and the stability margins.  The three files are written whole (temporary file, then rename)
 and never overwrite existing ones unless ``force=True``.
 """
 
@@ -274,7 +275,8 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     prov = {"design": spec.name, "design_file": str(spec.path), "design_sha256": spec.sha256,
             "model_file": str(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "method": spec.method,
-            "gamma_claimed": res.gamma, "norm_achieved": res.norm, "norm_type": res.norm_type,
+            "gamma_claimed": res.gamma, "gamma_optimal": res.solver.get("gamma_optimal"),
+            "norm_achieved": res.norm, "norm_type": res.norm_type,
             "hinf_achieved": res.hinf, "sample_rate_hz": spec.sample_rate_hz,
             "discretization": spec.discretization, "margins": margins,
             "transmissibility_linear_db": trans, "versions": versions(),

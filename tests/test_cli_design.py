@@ -38,6 +38,7 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
                                                   "transmissibility.png"}
     gains = json.loads((out / "lqr_default.json").read_text())
     assert gains["dt"] == pytest.approx(1e-3) and len(gains["input_names"]) == 17
+    assert gains["provenance"]["gamma_optimal"] is None  # LQG: no γ optimum to record
     # an existing output is not overwritten without --force …
     assert main(["design", design, "--no-validate", "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
@@ -73,6 +74,13 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     merits = json.loads((report / "merits.json").read_text())
     nl = merits["validation"]["nonlinear_db"]["continuous"]
     assert len(nl) == 1 and max(nl[0]) < -20
+    # the gain file records the optimum sb10ad's bisection found beside the claim (at the
+    # design's suboptimality 1.2, or sb10ad's documented 10 % steps above it) and the
+    # achieved norm, which is never below the optimum
+    prov = json.loads((job / "designs" / "out" / "hinf_short.json").read_text())["provenance"]
+    ratio = prov["gamma_claimed"] / prov["gamma_optimal"]
+    assert any(ratio == pytest.approx(1.2 * 1.1 ** j, rel=1e-9) for j in range(6))
+    assert prov["hinf_achieved"] >= prov["gamma_optimal"]
 
 
 BAD = [  # (replace this, with that) in lqr_default.toml → the table and key named
