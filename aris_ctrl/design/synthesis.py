@@ -45,6 +45,7 @@ from ..errors import SynthesisError
 from .loop import h2_norm, hinf_norm
 from .methods import REGISTRY
 from .plant import DesignPlant
+from .scaling import scale_plant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
            "synthesize", "METHODS", "check_well_posed"]
@@ -190,14 +191,15 @@ def lqr(dp: DesignPlant) -> SynthesisResult:
     achieved H2 norm.
     """
     t0 = time.perf_counter()
-    A, B1, B2, *_, Q, R, N = _lq_weights(dp)
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same cost, well-scaled data (see scaling)
+    A, B1, B2, C1, _C2, _D11, D12, *_ = sp.blocks()
     try:
-        K, S, _E = ct.lqr(A, B2, Q, R, N)
+        K, S, _E = ct.lqr(A, B2, C1.T @ C1, D12.T @ D12, C1.T @ D12)
     except Exception as exc:  # noqa: BLE001 - slycot/scipy raise several types
         raise SynthesisError(f"lqr: {exc}", status=str(exc), method="lqr") from exc
     n = A.shape[0]
-    Kc = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((dp.ncon, 0)), -K)
-    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1), 0.0)))
+    Kc = ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((dp.ncon, 0)), -sp.state_gain(K))
+    cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1), 0.0)))  # invariant under the scaling
     return _finish(dp, "lqr", Kc, cost, t0, {"solver": "control.lqr", "status": "ok"}, "2",
                    state_feedback=True)
 
@@ -211,7 +213,9 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     """
     t0 = time.perf_counter()
     check_well_posed(dp, "lqg")
-    A, B1, B2, C1, C2, D11, D12, D21, D22, Q, R, N = _lq_weights(dp)
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same closed loops, well-scaled data
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = sp.blocks()
+    Q, R, N = C1.T @ C1, D12.T @ D12, C1.T @ D12
     try:
         K, S, _ = ct.lqr(A, B2, Q, R, N)
         cross = B1 @ D21.T
@@ -223,7 +227,7 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
     Ak = A - B2 @ K - L @ C2 + L @ D22 @ K
-    Kc = ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas)))
+    Kc = sp.controller(ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas))))
     cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1) + np.trace(R @ K @ Pf @ K.T), 0.0)))
     return _finish(dp, "lqg", Kc, cost, t0,
                    {"solver": "control.lqr + control.lqe", "status": "ok"}, "2")
@@ -234,10 +238,11 @@ def h2(dp: DesignPlant) -> SynthesisResult:
     t0 = time.perf_counter()
     check_well_posed(dp, "h2")
     try:
-        K = ct.h2syn(dp.P, dp.nmeas, dp.ncon)
+        sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same closed loops, well-scaled data
+        K = sp.controller(ct.ss(ct.h2syn(sp.P, dp.nmeas, dp.ncon)))
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"h2syn: {exc}", status=str(exc), method="h2") from exc
-    res = _finish(dp, "h2", ct.ss(K), None, t0, {"solver": "control.h2syn", "status": "ok"},
+    res = _finish(dp, "h2", K, None, t0, {"solver": "control.h2syn", "status": "ok"},
                   "2")
     res.gamma = res.h2  # h2syn reports no cost of its own
     return res
@@ -263,7 +268,8 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
 
     t0 = time.perf_counter()
     check_well_posed(dp, "hinf")
-    P = dp.P
+    sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # γ-invariant scalings, well-scaled data
+    P = sp.P
     g = gamma0 if gamma0 is not None else 100.0
     last = None
     for _ in range(12):
@@ -300,7 +306,7 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
         gam = g_try
         info["suboptimality"] = gam / info["gamma_optimal"]
     Ak, Bk, Ck, Dk = out[1], out[2], out[3], out[4]
-    K = ct.ss(Ak, Bk, Ck, Dk)
+    K = sp.controller(ct.ss(Ak, Bk, Ck, Dk))
     return _finish(dp, "hinf", K, gam, t0, info, "inf")
 
 
@@ -413,7 +419,18 @@ def hinf_lmi_state(dp: DesignPlant, gamma_slack: float = 5e-4, eps: float = 1e-8
 def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bool = False,
              exact_gamma: bool = False, eps: float = 1e-8,
              time_limit: float = 600.0) -> SynthesisResult:
-    """H∞ output feedback by LMIs (Scherer, Gahinet & Chilali's change of variables).
+    """H∞ output feedback by LMIs.
+
+    By default (``strictly_proper=False``) the projection form of Gahinet & Apkarian with a
+    verified, rounding-independent reconstruction (:func:`aris_ctrl.lmi.hinf_projection`:
+    γ* first, then a centred solution at ``(1 + δ)γ*``, the controller from the closed-loop
+    LMI's explicit solution, checked on the plant, δ raised 1 % → 2 % → … → 16 % on
+    failure); ``gamma`` is the γ the controller was built for, ``solver["gamma_star"]``
+    (also ``"gamma_optimal"``) the LMI optimum.  ``coupling_margin``, ``exact_gamma`` and
+    ``eps`` apply to the change-of-variables route only.
+
+    ``strictly_proper=True`` (``D_K = 0``) uses Scherer, Gahinet & Chilali's change of
+    variables:
 
     Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
 
@@ -438,6 +455,12 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
     import cvxpy as cp
 
     t0 = time.perf_counter()
+    if not strictly_proper:
+        from .lmi import hinf_projection
+
+        check_well_posed(dp, "hinf_lmi", need_regular=False)
+        K, gam, info = hinf_projection(dp.P, dp.nmeas, dp.ncon, time_limit=time_limit)
+        return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
     Ps, _sc, w0 = _scaled(dp.P)
     A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(Ps, dp.nmeas, dp.ncon)
     if np.any(D22 != 0):
