@@ -55,6 +55,7 @@ import numpy as np
 
 from ..model.data import Model
 from . import kane
+from .chains import ChainKinematics, FlotorLoads, chain_axes, flotor_twist_equations, ldl_solve
 
 __all__ = [
     "CHAIN",
@@ -64,6 +65,7 @@ __all__ = [
     "build_truth",
     "euler123",
     "DIST_POINT",
+    "FORMULATIONS",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
     "STATE_NAMES",
@@ -85,6 +87,12 @@ STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "w
 #: The reference's test point for the direct force: 6 in along F1, F2, F3 from the mass
 #: centre, ft.
 DIST_POINT = (0.5, 0.5, 0.5)
+
+#: How :func:`build_plant` forms the reduced equations: ``"chains"`` (the default) chain by
+#: chain in flotor-twist coordinates (:mod:`aris_ctrl.mechanics.chains`), ``"expanded"``
+#: Kane's M and f of the whole system as one graph (:mod:`aris_ctrl.mechanics.kane`).  The
+#: same equations; ``"expanded"`` is kept for comparison.
+FORMULATIONS = ("chains", "expanded")
 
 #: Names of the :attr:`ArisPlant.outputs` Function's results, in order.
 OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "kinetic",
@@ -350,8 +358,18 @@ def _pose_kinematics(x: ca.SX, R_H: np.ndarray, p0: np.ndarray):
     return p, R_F, ca.vertcat(v, ca.solve(E, w))
 
 
-def build_plant(model: Model) -> ArisPlant:
+def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     """Build the nonlinear ARIS model for ``model`` (any number of linkages ≥ 1).
+
+    ``formulation`` (:data:`FORMULATIONS`) says how ``rhs``, ``outputs`` and ``dynamics``
+    evaluate the reduced equations: ``"chains"`` chain by chain
+    (:func:`aris_ctrl.mechanics.chains.flotor_twist_equations`: two 3 × 3 solves per linkage,
+    the mass matrix from the chain blocks; ~4× fewer instructions), ``"expanded"`` as the one
+    symbolic graph of :meth:`aris_ctrl.mechanics.kane.KaneSystem.equations`.  They agree to
+    round-off (on the constraint manifold: ``dynamics`` of the chains formulation takes the
+    flotor's pose through linkage 1 and every linkage's own joints, so at angles that do not
+    close the chains the two differ).  ``constraint_matrix``, ``joint_rates`` and
+    ``kinetic_energy`` come from the Kane engine in both.
 
     The 6n angles are the generalized coordinates; the speeds are the flotor twist u_s (6)
     and the joint rates of linkages 2…n (the 6n − 6 dependent speeds).  Linkage 1's joint
@@ -360,6 +378,8 @@ def build_plant(model: Model) -> ArisPlant:
     J_i q̇_i − u_s = 0 (the reference's eq. 66–71: every chain gives the flotor the same
     velocity and angular velocity), so A_rs is the stack of J_i⁻¹ — solved block by block.
     """
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     n_act = model.n_actuators
     links = model.linkages
     p0, R_H = model.home_pose()
@@ -430,8 +450,16 @@ def build_plant(model: Model) -> ArisPlant:
 
     eq = ks.equations()
     params = [w_in, kq, cq, r_d, d_frame]
-    dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
-                           ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    if formulation == "expanded":
+        dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
+                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    else:
+        twist_eq = _chains_function(model, fk, q, params, R_H, p0)
+        T = ca.diagcat(ca.SX(R_H), fk[0]["R_F"])
+        M_nu, f_nu = twist_eq(q, fk[0]["Fo"], ca.vec(fk[0]["R_F"]), ca.mtimes(T, u_s), *params)
+        dynamics = ca.Function("aris_dynamics", [q, u_s] + params,
+                               [ca.mtimes([T.T, M_nu, T]), ca.mtimes(T.T, f_nu)],
+                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
     A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
     rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
@@ -441,8 +469,17 @@ def build_plant(model: Model) -> ArisPlant:
     inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
     q_x = ca.vertcat(*[v[0] for v in inv])
     reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
-    M_x, f_x = dynamics(q_x, x[6:12], *params)
-    ud = ca.solve(M_x, f_x)
+    if formulation == "expanded":
+        M_x, f_x = dynamics(q_x, x[6:12], *params)
+        ud = ca.solve(M_x, f_x)
+        T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
+    else:
+        RHx = ca.SX(R_H)
+        nu_x = ca.vertcat(ca.mtimes(RHx, x[6:9]), ca.mtimes(R_x, x[9:12]))
+        M_nu, f_nu = twist_eq(q_x, p_x, ca.vec(R_x), nu_x, *params)
+        nud = ldl_solve(M_nu, f_nu)  # ν̇ = [a_Fo; α_F], S axes
+        ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
+        T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
     rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
                       ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
     inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
@@ -460,7 +497,6 @@ def build_plant(model: Model) -> ArisPlant:
     accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
     kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
     kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
-    T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
     V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
     outputs = ca.Function(
         "aris_outputs", [x] + params,
@@ -472,7 +508,49 @@ def build_plant(model: Model) -> ArisPlant:
                      kinetic_energy=kinetic_fun, kane=eq,
                      home_position=p0, R_S_H=R_H,
                      info={"n_bodies": len(ks.bodies), "n_q": 6 * n_act, "n_u": 6 * n_act,
-                           "n_constraints": 6 * (n_act - 1)})
+                           "n_constraints": 6 * (n_act - 1), "formulation": formulation})
+
+
+def _chains_function(model: Model, fk, q, params, R_H, p0) -> ca.Function:
+    """``(q, Fo[3], vec R_F[9], ν[6], w, k, c, r_d, d_frame) → (M_ν, f_ν)``: the reduced
+    equations in flotor-twist coordinates
+    (:func:`~aris_ctrl.mechanics.chains.flotor_twist_equations`) with every linkage's
+    kinematics from its forward kinematics ``fk`` at ``q`` and the flotor at the given pose."""
+    n_act = model.n_actuators
+    w_in, kq, cq, r_d, d_frame = params
+    Fo = ca.SX.sym("Fo", 3)
+    R_Fv = ca.SX.sym("R_F", 9)
+    R_F = ca.reshape(R_Fv, 3, 3)
+    nu = ca.SX.sym("nu", 6)
+    RH = ca.SX(R_H)
+    f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
+    a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
+    links = []
+    for i, lk in enumerate(model.linkages):
+        f = fk[i]
+        R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
+        c = np.asarray(lk.pushrod_com, float)
+        I_O = lk.pushrod.inertia + lk.pushrod.mass * (c @ c * np.eye(3) - np.outer(c, c))
+        links.append(ChainKinematics(
+            axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"], Po=f["Po"],
+            Ao=f["Ao"], A3=f["A3"], R_P=f["R_P"], R_A=f["R_A"], q=q[6 * i:6 * i + 6],
+            pushrod_mass=lk.pushrod.mass, arm_mass=lk.arm.mass, pushrod_inertia_O=I_O,
+            arm_inertia=lk.arm.inertia, coil_direction=lk.coil_direction))
+    F_d = (1 - d_frame) * ca.mtimes(R_F, f_d) + d_frame * ca.mtimes(RH, f_d)
+    T_d = (1 - d_frame) * ca.mtimes(R_F, t_d) + d_frame * ca.mtimes(RH, t_d)
+    points = []
+    for umb in model.umbilicals:
+        r = ca.mtimes(R_F, ca.SX(umb.flotor_point.reshape(3, 1)))
+        delta = Fo + r - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
+        points.append((r, delta, umb.stiffness, umb.damping))
+    flotor = FlotorLoads(
+        mass=model.flotor.mass, inertia=model.flotor.inertia, force=F_d,
+        moment=ca.cross(ca.mtimes(R_F, r_d), F_d) + T_d, points=tuple(points))
+    M_nu, f_nu, _ = flotor_twist_equations(
+        links, flotor, Fo, R_F, nu, f_act, kq, cq, ca.mtimes(RH, a_s), ca.mtimes(RH, al_s))
+    return ca.Function("aris_twist_equations", [q, Fo, R_Fv, nu] + list(params),
+                       [M_nu, f_nu], ["q", "Fo", "R_F", "nu", "w", "k", "c", "r_d", "d_frame"],
+                       ["M_nu", "f_nu"])
 
 
 def _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H):

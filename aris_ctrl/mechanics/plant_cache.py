@@ -29,21 +29,23 @@ FUNCTIONS = ("rhs", "inverse", "outputs", "dynamics", "constraint_matrix", "join
              "kinetic_energy")
 
 
-def model_key(model: Model) -> str:
-    """SHA-256 of what the derivation depends on."""
+def model_key(model: Model, formulation: str = "chains") -> str:
+    """SHA-256 of what the derivation depends on (the model data, the versions and the
+    :data:`~aris_ctrl.mechanics.plant.FORMULATIONS` entry)."""
     d = model.to_dict()
     for a in d.get("actuators", []):  # run-time parameters, not part of the derivation
         a.pop("stiffness", None)
         a.pop("damping", None)
     for k in ("file", "sha256", "variant", "variants", "description", "name"):
         d.pop(k, None)
-    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__},
+    blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__,
+                       **({} if formulation == "expanded" else {"formulation": formulation})},
                       sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()
 
 
-def _load(entry: Path, model: Model) -> ArisPlant | None:
-    found = load_functions(entry, model_key(model), FUNCTIONS)
+def _load(entry: Path, model: Model, formulation: str) -> ArisPlant | None:
+    found = load_functions(entry, model_key(model, formulation), FUNCTIONS)
     if found is None:
         return None
     funcs, meta = found
@@ -63,24 +65,26 @@ def _store(entry: Path, plant: ArisPlant, key: str) -> None:
                      "R_S_H": plant.R_S_H.tolist(), "info": info})
 
 
-def load_or_build(model: Model, directory=None, *, use_cache: bool = True) -> ArisPlant:
-    """The plant for ``model``: from the cache when a valid entry exists, else built (and
+def load_or_build(model: Model, directory=None, *, use_cache: bool = True,
+                  formulation: str = "chains") -> ArisPlant:
+    """The plant for ``model`` (:func:`~aris_ctrl.mechanics.plant.build_plant` with
+    ``formulation``): from the cache when a valid entry exists, else built (and
     stored).  ``plant.info["cache_status"]`` says ``"hit"``, ``"rebuilt"`` (a bad entry was
     replaced), ``"miss"`` or ``"not stored"`` (a read-only cache).  A plant loaded from the
     cache has ``kane = None`` (the symbolic equations are not kept)."""
     if not use_cache:
-        return build_plant(model)
-    key = model_key(model)
+        return build_plant(model, formulation)
+    key = model_key(model, formulation)
     entry = Path(directory or cache_dir()) / key[:32]
     status = "miss"
     if entry.exists():
-        plant = _load(entry, model)
+        plant = _load(entry, model, formulation)
         if plant is not None:
             plant.info["cache_status"] = "hit"
             return plant
         status = "rebuilt"
         shutil.rmtree(entry, ignore_errors=True)
-    plant = build_plant(model)
+    plant = build_plant(model, formulation)
     try:
         _store(entry, plant, key)
     except OSError:  # a read-only cache is not an error: the plant is built either way
