@@ -48,7 +48,8 @@ def test_default_formulation_is_chains(nominal_plant):
 
 
 def test_rhs_and_outputs_agree_with_expanded(nominal_pair):
-    """200 random states: ẋ to 1e-12 relative (per state), every output to 1e-12 relative."""
+    """200 random states: ẋ to 1e-12 relative (per state), every output to 1e-12 relative
+    (the chain-closure residual, round-off in both, to 1e-12 ft)."""
     expanded, chains = nominal_pair
     n = 200
     args = _random_arguments(chains, n)
@@ -59,7 +60,9 @@ def test_rhs_and_outputs_agree_with_expanded(nominal_pair):
     oa = expanded.outputs.map(n)(*args)
     ob = chains.outputs.map(n)(*args)
     for name, u, v in zip(OUTPUT_NAMES, oa, ob, strict=True):
-        if np.abs(np.array(u)).max() > 0:
+        if name == "closure":
+            assert np.abs(np.array(u)).max() <= TOL and np.abs(np.array(v)).max() <= TOL
+        elif np.abs(np.array(u)).max() > 0:
             assert _rel(u, v) <= TOL, name
 
 

@@ -194,16 +194,18 @@ def ldl_solve(M: ca.SX, b: ca.SX) -> ca.SX:
     n = M.size1()
     L = [[None] * n for _ in range(n)]
     D = [None] * n
+    D_inv = [None] * n
     for j in range(n):
         d = M[j, j]
         for k in range(j):
             d = d - L[j][k] * L[j][k] * D[k]
         D[j] = d
+        D_inv[j] = 1.0 / d
         for i in range(j + 1, n):
             s = M[j, i]
             for k in range(j):
                 s = s - L[i][k] * L[j][k] * D[k]
-            L[i][j] = s / d
+            L[i][j] = s * D_inv[j]
     cols = []
     for c in range(b.size2()):
         y = [None] * n
@@ -212,7 +214,7 @@ def ldl_solve(M: ca.SX, b: ca.SX) -> ca.SX:
             for k in range(i):
                 s = s - L[i][k] * y[k]
             y[i] = s
-        z = [y[i] / D[i] for i in range(n)]
+        z = [y[i] * D_inv[i] for i in range(n)]
         x = [None] * n
         for i in reversed(range(n)):
             s = z[i]

@@ -454,9 +454,10 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
         dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
                                ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
     else:
-        twist_eq = _chains_function(model, fk, q, params, R_H, p0)
         T = ca.diagcat(ca.SX(R_H), fk[0]["R_F"])
-        M_nu, f_nu = twist_eq(q, fk[0]["Fo"], ca.vec(fk[0]["R_F"]), ca.mtimes(T, u_s), *params)
+        kin = [_forward_chain(lk, fk[i], q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
+        M_nu, f_nu = _twist_equations(model, kin, fk[0]["Fo"], fk[0]["R_F"],
+                                      ca.mtimes(T, u_s), params, R_H, p0)
         dynamics = ca.Function("aris_dynamics", [q, u_s] + params,
                                [ca.mtimes([T.T, M_nu, T]), ca.mtimes(T.T, f_nu)],
                                ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
@@ -466,7 +467,11 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     # simulation state → angles (closed-form inverse kinematics) → dynamics
     x = ca.SX.sym("x", 12)
     p_x, R_x, kin = _pose_kinematics(x, R_H, p0)
-    inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
+    if formulation == "expanded":
+        inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
+    else:  # the same inverse kinematics, with the frames the chains' equations need
+        inv = [_inverse_chain(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
+        kin_x, inv = [v[0] for v in inv], [v[1:] for v in inv]
     q_x = ca.vertcat(*[v[0] for v in inv])
     reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
     if formulation == "expanded":
@@ -476,7 +481,7 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     else:
         RHx = ca.SX(R_H)
         nu_x = ca.vertcat(ca.mtimes(RHx, x[6:9]), ca.mtimes(R_x, x[9:12]))
-        M_nu, f_nu = twist_eq(q_x, p_x, ca.vec(R_x), nu_x, *params)
+        M_nu, f_nu = _twist_equations(model, kin_x, p_x, R_x, nu_x, params, R_H, p0)
         nud = ldl_solve(M_nu, f_nu)  # ν̇ = [a_Fo; α_F], S axes
         ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
         T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
@@ -511,31 +516,88 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
                            "n_constraints": 6 * (n_act - 1), "formulation": formulation})
 
 
-def _chains_function(model: Model, fk, q, params, R_H, p0) -> ca.Function:
-    """``(q, Fo[3], vec R_F[9], ν[6], w, k, c, r_d, d_frame) → (M_ν, f_ν)``: the reduced
-    equations in flotor-twist coordinates
-    (:func:`~aris_ctrl.mechanics.chains.flotor_twist_equations`) with every linkage's
-    kinematics from its forward kinematics ``fk`` at ``q`` and the flotor at the given pose."""
+def _chain_mass_data(lk) -> dict:
+    """The mass data :class:`~aris_ctrl.mechanics.chains.ChainKinematics` takes."""
+    c = np.asarray(lk.pushrod_com, float)
+    I_O = lk.pushrod.inertia + lk.pushrod.mass * (c @ c * np.eye(3) - np.outer(c, c))
+    return dict(pushrod_mass=lk.pushrod.mass, arm_mass=lk.arm.mass, pushrod_inertia_O=I_O,
+                arm_inertia=lk.arm.inertia, coil_direction=lk.coil_direction)
+
+
+def _forward_chain(lk, f: dict, qi) -> ChainKinematics:
+    """One linkage's :class:`~aris_ctrl.mechanics.chains.ChainKinematics` from its forward
+    kinematics ``f`` (:func:`chain_kinematics`) at angles ``qi``."""
+    R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
+    return ChainKinematics(axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"],
+                           Po=f["Po"], Ao=f["Ao"], A3=f["A3"], R_P=f["R_P"], R_A=f["R_A"],
+                           q=qi, **_chain_mass_data(lk))
+
+
+def _inverse_chain(lk, p_Fo, R_F, branch: float):
+    """:func:`chain_inverse` without trigonometry of the angles it finds: the frames follow
+    algebraically from the same quantities (cos and sin of Q1 from the circle's
+    ``a cos Q1 + b sin Q1 = c``, of Q2 and Q3 from the upper stinger's position, of Q4 from
+    the pushrod frame), so the right-hand side needs no second forward-kinematics pass.
+
+    Returns
+    -------
+    ChainKinematics, and ``q``, ``reach``, ``transmission``, ``length`` as
+    :func:`chain_inverse` (equal to round-off).
+    """
+    RFi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
+    O = ca.SX(lk.lower_stinger.reshape(3, 1))
+    F1 = p_Fo - ca.mtimes(RFi, ca.SX(lk.flotor_com.reshape(3, 1)))
+    w = ca.mtimes(RFi.T, F1 - O)
+    c1, c2, c3 = (float(v) for v in lk.cross_flexure)
+    Lp = lk.pushrod_length
+    a = w[0] * c1 + w[1] * c2
+    b = w[1] * c1 - w[0] * c2
+    rhs = 0.5 * (ca.dot(w, w) + c1 * c1 + c2 * c2 + c3 * c3 - Lp * Lp) - w[2] * c3
+    rho_inv = 1.0 / ca.sqrt(a * a + b * b)
+    reach = rhs * rho_inv
+    r = ca.fmin(1.0, ca.fmax(-1.0, reach))
+    s = branch * ca.sqrt(1.0 - r * r)  # sin of branch · acos(r)
+    cq1, sq1 = (a * r - b * s) * rho_inv, (b * r + a * s) * rho_inv  # Q1 = atan2(b, a) ± acos r
+    A0 = cq1 * RFi[:, 0] + sq1 * RFi[:, 1]
+    A1 = cq1 * RFi[:, 1] - sq1 * RFi[:, 0]
+    A2c = RFi[:, 2]
+    R_A = ca.horzcat(A0, A1, A2c)
+    A2 = F1 - ca.mtimes(R_A, ca.SX(lk.cross_flexure.reshape(3, 1)))
+    d = ca.mtimes(R_A.T, A2 - O)  # = (Lp cQ2 sQ3, Lp cQ2 cQ3, −Lp sQ2)
+    rd = ca.sqrt(d[0] * d[0] + d[1] * d[1])
+    rd_inv = 1.0 / rd
+    nd_inv = 1.0 / ca.sqrt(rd * rd + d[2] * d[2])
+    cq3, sq3, cq2, sq2 = d[1] * rd_inv, d[0] * rd_inv, rd * nd_inv, -d[2] * nd_inv
+    T0 = cq3 * A0 - sq3 * A1  # R_T = R_A rot3(−Q3), R_P = R_T rot1(−Q2)
+    T1 = sq3 * A0 + cq3 * A1
+    R_P = ca.horzcat(T0, cq2 * T1 - sq2 * A2c, sq2 * T1 + cq2 * A2c)
+    R_S = lk.R_S_Si
+    M = ca.mtimes(ca.SX(R_S.T), R_P)  # = rot3(Q4) rot2(Q5) rot1(Q6)
+    c5 = ca.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2)
+    q = ca.vertcat(ca.atan2(b * r + a * s, a * r - b * s), ca.atan2(-d[2], rd),
+                   ca.atan2(d[0], d[1]), ca.atan2(M[1, 0], M[0, 0]), ca.atan2(-M[2, 0], c5),
+                   ca.atan2(M[2, 1], M[2, 2]))
+    # joint axes (chain_axes' order): −A3; P1 (= T1 of the Q2 joint); T3 = A3; S3; R2; Q1 = P1
+    a4 = ca.mtimes(ca.SX(R_S), ca.vertcat(-M[1, 0], M[0, 0], 0.0) * (1.0 / c5))
+    axes = (-A2c, T0, A2c, ca.SX(R_S[:, 2].reshape(3, 1)), a4, T0)
+
+    def at(R, base, v):
+        return base + ca.mtimes(R, ca.SX(np.asarray(v, float).reshape(3, 1)))
+    kin = ChainKinematics(axes=axes, O=O, A2=A2, F1=F1, Po=at(R_P, O, lk.pushrod_com),
+                          Ao=at(R_A, A2, lk.arm_com), A3=at(R_A, A2, lk.coil_point), R_P=R_P,
+                          R_A=R_A, q=q, **_chain_mass_data(lk))
+    return kin, q, reach, d[1] * nd_inv, ca.norm_2(w)
+
+
+def _twist_equations(model: Model, kin, Fo, R_F, nu, params, R_H, p0):
+    """``(M_ν, f_ν)``: the reduced equations in flotor-twist coordinates
+    (:func:`~aris_ctrl.mechanics.chains.flotor_twist_equations`) for the linkages'
+    kinematics ``kin`` and the flotor at pose (``Fo``, ``R_F``) with twist ``nu`` (S axes)."""
     n_act = model.n_actuators
     w_in, kq, cq, r_d, d_frame = params
-    Fo = ca.SX.sym("Fo", 3)
-    R_Fv = ca.SX.sym("R_F", 9)
-    R_F = ca.reshape(R_Fv, 3, 3)
-    nu = ca.SX.sym("nu", 6)
     RH = ca.SX(R_H)
     f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
     a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
-    links = []
-    for i, lk in enumerate(model.linkages):
-        f = fk[i]
-        R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
-        c = np.asarray(lk.pushrod_com, float)
-        I_O = lk.pushrod.inertia + lk.pushrod.mass * (c @ c * np.eye(3) - np.outer(c, c))
-        links.append(ChainKinematics(
-            axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"], Po=f["Po"],
-            Ao=f["Ao"], A3=f["A3"], R_P=f["R_P"], R_A=f["R_A"], q=q[6 * i:6 * i + 6],
-            pushrod_mass=lk.pushrod.mass, arm_mass=lk.arm.mass, pushrod_inertia_O=I_O,
-            arm_inertia=lk.arm.inertia, coil_direction=lk.coil_direction))
     F_d = (1 - d_frame) * ca.mtimes(R_F, f_d) + d_frame * ca.mtimes(RH, f_d)
     T_d = (1 - d_frame) * ca.mtimes(R_F, t_d) + d_frame * ca.mtimes(RH, t_d)
     points = []
@@ -547,10 +609,8 @@ def _chains_function(model: Model, fk, q, params, R_H, p0) -> ca.Function:
         mass=model.flotor.mass, inertia=model.flotor.inertia, force=F_d,
         moment=ca.cross(ca.mtimes(R_F, r_d), F_d) + T_d, points=tuple(points))
     M_nu, f_nu, _ = flotor_twist_equations(
-        links, flotor, Fo, R_F, nu, f_act, kq, cq, ca.mtimes(RH, a_s), ca.mtimes(RH, al_s))
-    return ca.Function("aris_twist_equations", [q, Fo, R_Fv, nu] + list(params),
-                       [M_nu, f_nu], ["q", "Fo", "R_F", "nu", "w", "k", "c", "r_d", "d_frame"],
-                       ["M_nu", "f_nu"])
+        kin, flotor, Fo, R_F, nu, f_act, kq, cq, ca.mtimes(RH, a_s), ca.mtimes(RH, al_s))
+    return M_nu, f_nu
 
 
 def _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H):
