@@ -2,7 +2,7 @@
 
 * :func:`compile_function` turns any ``casadi.Function`` into a compiled one: CasADi
   generates C (``casadi.CodeGenerator``), the system C compiler builds a shared library
-  (``-O2 -fPIC -shared``), and ``casadi.external`` loads it.  Libraries are cached on disk
+  (``-O1 -fPIC -shared``), and ``casadi.external`` loads it.  Libraries are cached on disk
   (:func:`default_cache_dir`, beside the model cache of :mod:`aris_ctrl.numerics.cache`), keyed by
   the SHA-256 of the function's serialization (plus the CasADi version, the compiler and
   its flags), so a model variant is compiled once per machine.  Without a C
@@ -24,8 +24,9 @@ simulator's Adams/functional iteration, it never evaluates it).  ``jacobian=True
 ``jacobian=False`` compiles ``f`` alone and loads it with finite differences enabled, which
 satisfies that request without generating code for a derivative nobody evaluates.  The
 default ``"auto"`` includes the Jacobian when it is small (≤ :data:`JACOBIAN_AUTO_LIMIT`
-instructions): for the eight-linkage plant it is ~0.5 M instructions, 15 MB of C and many
-minutes of ``gcc -O2``, against ~40 s for the right-hand side alone.
+instructions): for the eight-linkage plant's right-hand side it is ~0.17 M instructions
+(~0.53 M with ``build_plant(formulation="expanded")``) and minutes of ``gcc``, against
+seconds for the right-hand side alone.
 """
 
 from __future__ import annotations
@@ -57,10 +58,15 @@ __all__ = [
     "library_path",
 ]
 
-#: Default compiler flags (the system compiler, position-independent shared library);
-#: ``$ARIS_CTRL_CFLAGS`` (space-separated) replaces them, e.g. ``"-O3 -march=native -fPIC
-#: -shared"`` (~30 % faster code here, built for this CPU only).
-CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Default compiler flags (the system compiler, position-independent shared library).
+#: ``-O1``, not ``-O2``: CasADi's C is straight-line code already free of common
+#: subexpressions, and on the plant's right-hand side ``-O2``'s further passes (scheduling,
+#: GVN-PRE, inlining heuristics) bought no speed (5.7 vs 5.8 µs per evaluation) for ~40 %
+#: more compile time (9.2 vs 6.6 s; ``-O0``: 1.9 s but twice as slow code);
+#: ``benchmarks/run_all.py`` measures it.  ``$ARIS_CTRL_CFLAGS`` (space-separated) replaces
+#: them, e.g. ``"-O3 -march=native -fPIC -shared"`` (~10 % faster code here, built for this
+#: CPU only).
+CFLAGS = ("-O1", "-fPIC", "-shared")
 
 
 def cflags(flags=None) -> tuple:
@@ -181,7 +187,7 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=N
         Generate ``f.jacobian()`` into the same library (exact derivatives).  Without it
         derivative requests are answered by finite differences (see the module docstring).
     flags : sequence of str, optional
-        Compiler flags (default :func:`cflags`: ``$ARIS_CTRL_CFLAGS`` or ``-O2 -fPIC
+        Compiler flags (default :func:`cflags`: ``$ARIS_CTRL_CFLAGS`` or ``-O1 -fPIC
         -shared``).
     verbose : bool
         Print the compile command and its time.
