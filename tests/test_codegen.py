@@ -153,11 +153,11 @@ def test_flags_from_the_environment(monkeypatch, cache_dir):
     monkeypatch.delenv("ARIS_CTRL_CFLAGS", raising=False)
     default = codegen.library_path(f, cache_dir)
     assert codegen.cflags() == codegen.CFLAGS
-    monkeypatch.setenv("ARIS_CTRL_CFLAGS", "-O1 -fPIC -shared")
-    assert codegen.cflags() == ("-O1", "-fPIC", "-shared")
+    monkeypatch.setenv("ARIS_CTRL_CFLAGS", "-O0 -fPIC -shared")
+    assert codegen.cflags() == ("-O0", "-fPIC", "-shared")
     assert codegen.library_path(f, cache_dir) != default  # a library per set of flags
     fc = codegen.compile_function(f, cache_dir)
-    assert codegen.build_info(f, cache_dir)["command"][1:] == ["-O1", "-fPIC", "-shared"]
+    assert codegen.build_info(f, cache_dir)["command"][1:] == ["-O0", "-fPIC", "-shared"]
     assert float(fc(3.0)) == 9.0
 
 
