@@ -44,7 +44,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import compare_sympy  # noqa: E402
+from benchmarks import bench_formulations, compare_sympy  # noqa: E402
 
 TARGETS = {
     "build_s": 5.0,          # 48-coordinate build
@@ -133,9 +133,12 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
                                                      {"cse": True}).n_instructions()
 
     def per_eval(f, args):
+        import casadi as ca
+
         fm = f.map(n, "serial")
-        fm(*args)
-        med, _ = _median_time(lambda: fm(*args), repeat)
+        dm = [ca.DM(a) for a in args]  # converted once: NumPy → DM costs ~10 µs per state
+        fm(*dm)
+        med, _ = _median_time(lambda: fm(*dm), repeat)
         return med / n
 
     def per_call(f, args):
@@ -177,12 +180,15 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
                                                           flags=native)
         # interleaved, many rounds: on a shared machine both see the same load
         runs: dict = {k: [] for k in timed}
+        import casadi as ca
+
+        dm_args = [ca.DM(a) for a in args]  # NumPy → DM outside the timing
         for fm in timed.values():
-            fm(*args)
+            fm(*dm_args)
         for _ in range(max(15, repeat)):
             for key, fm in timed.items():
                 t0 = time.perf_counter()
-                fm(*args)
+                fm(*dm_args)
                 runs[key].append((time.perf_counter() - t0) / n)
         for key, r in runs.items():
             out[key] = statistics.median(r)
@@ -983,7 +989,10 @@ def report(R: dict) -> str:
         for label, sec in pending:
             L.append(f"* {label}: {sec['why']}.")
         L.append("")
-    return "\n".join(L)
+    text = "\n".join(L)
+    if R.get("formulations"):
+        text = _splice(text, bench_formulations.report(R["formulations"]))
+    return text
 
 
 def _cl_cell(cl: dict, mode: str) -> str:
@@ -1000,6 +1009,20 @@ def _syn_cell(syn: dict, method: str) -> str:
     if r.get("error"):
         return f"failed after {fmt_t(r.get('seconds'))}"
     return fmt_t(r.get("seconds"))
+
+
+def _splice(text: str, section: str) -> str:
+    """``text`` with its formulations section replaced by ``section`` (or ``section`` put
+    before "## Build" when it has none)."""
+    head = bench_formulations.SECTION
+    if head in text:
+        i = text.index(head)
+        j = text.find("\n## ", i + len(head))
+        return text[:i] + section.rstrip() + "\n" + (text[j:] if j >= 0 else "")
+    k = text.find("\n## Build")
+    if k < 0:
+        return text.rstrip() + "\n\n" + section
+    return text[:k + 1] + section.rstrip() + "\n\n" + text[k + 1:]
 
 
 def _write(path: Path, text: str) -> None:
@@ -1027,6 +1050,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cap", type=float, default=600.0,
                     help="time cap of the closed-loop and synthesis runs, s")
     ap.add_argument("--duration", type=float, default=100.0, help=argparse.SUPPRESS)
+    ap.add_argument("--only", choices=["formulations"], default=None,
+                    help="measure only the old and new formulations side by side "
+                         "(bench_formulations.py) and replace that section of --out")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     global N_ACT
@@ -1039,6 +1065,14 @@ def main(argv=None) -> int:
         return 0
     if a.from_json:
         _write(a.out, report(json.loads(a.from_json.read_text())))
+        return 0
+    if a.only == "formulations":
+        R = bench_formulations.run(a.repeat, duration=a.duration)
+        if a.json:
+            a.json.write_text(json.dumps(R, indent=1, default=str))
+        old = a.out.read_text() if a.out.exists() else ""
+        _write(a.out, _splice(old, bench_formulations.report(R)))
+        print(bench_formulations.report(R))
         return 0
     sj = a.sympy_json or compare_sympy.default_out()
     if a.run_sympy:
@@ -1061,6 +1095,8 @@ def main(argv=None) -> int:
     R["synthesis"] = bench_synthesis(a.repeat, a.cap)
     print("closed loop ...", flush=True)
     R["closed_loop"] = bench_closed_loop(a.repeat, a.cap, a.duration)
+    print("old and new formulations ...", flush=True)
+    R["formulations"] = bench_formulations.run(a.repeat, duration=a.duration)
     text = report(R)
     _write(a.out, text)
     if a.json:
