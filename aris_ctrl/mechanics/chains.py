@@ -77,6 +77,9 @@ class ChainKinematics:
         The arm's central inertia in its own frame A, slug·ft².
     coil_direction : ndarray (3,)
         The coil force's line (unit, S).
+    upper_axes_P : tuple of 3 SX (3 × 1), optional
+        ``axes[0:3]`` in the pushrod frame's components (``R_Pᵀ a_j``), when the caller has
+        them in a simpler form than the product (default: computed).
     """
 
     axes: tuple
@@ -94,6 +97,7 @@ class ChainKinematics:
     pushrod_inertia_O: np.ndarray
     arm_inertia: np.ndarray
     coil_direction: np.ndarray
+    upper_axes_P: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -142,9 +146,16 @@ def _adjugate_inverse(c0, c1, c2):
 
 
 def _congruence(R, I) -> ca.SX:
-    """``R I Rᵀ`` (3 × 3, I constant and symmetric), symmetric by construction."""
-    X = ca.mtimes(R, ca.SX(np.asarray(I, float))) if isinstance(I, np.ndarray) else \
-        ca.mtimes(R, I)
+    """``R I Rᵀ`` (3 × 3, I symmetric; R a rotation), symmetric by construction; an
+    isotropic numeric ``I`` (a multiple of the identity) is the same in every frame and is
+    returned as it is."""
+    if isinstance(I, np.ndarray):
+        I = np.asarray(I, float)
+        if np.all(I == I[0, 0] * np.eye(3)):
+            return ca.SX(I)
+        X = ca.mtimes(R, ca.SX(I))
+    else:
+        X = ca.mtimes(R, I)
     out = ca.SX(3, 3)
     for i in range(3):
         for j in range(i, 3):
@@ -289,10 +300,8 @@ def flotor_twist_equations(chains, flotor: FlotorLoads, Fo, R_F, nu, f_act, kq, 
         qd_low = [ca.dot(Linv[r], w_P) for r in range(3)]
         qd = qd_up + qd_low
         qdots.append(ca.vertcat(*qd))
-        # G_up = ∂q̇_up/∂ν: row r = [Binv_r, ρ × Binv_r];  W = ∂ω_P/∂ν = [0 I] − A_u G_up
+        # G_up = ∂q̇_up/∂ν: row r = [Binv_r, ρ × Binv_r]  (and ∂ω_P/∂ν = [0 I] − A_u G_up)
         G = [ca.vertcat(Binv[r], ca.cross(rho, Binv[r])) for r in range(3)]  # 6 × 1 each
-        W = ca.horzcat(ca.SX.zeros(3, 3), ca.SX.eye(3)) - (
-            ca.mtimes(a[0], G[0].T) + ca.mtimes(a[1], G[1].T) + ca.mtimes(a[2], G[2].T))
         # the chain's own velocity-product accelerations (q̈ = 0): b = J̇ q̇
         w_R = a[3] * qd[3]
         w_Q = w_R + a[4] * qd[4]
@@ -348,17 +357,27 @@ def flotor_twist_equations(chains, flotor: FlotorLoads, Fo, R_F, nu, f_act, kq, 
             fw += T_s + ca.cross(rA, F_s)
             y_up[0] = y_up[0] - (ca.dot(F_s, s_v) + ca.dot(T_s, a[0]))
         if ch.pushrod_mass or np.any(ch.pushrod_inertia_O):
-            IO = _congruence(ch.R_P, ch.pushrod_inertia_O)
-            X = ca.mtimes(IO, W)
+            # in the pushrod's axes, where its inertia about O is constant:
+            # W_P = R_Pᵀ W = [0, R_Pᵀ] − Σ_j (R_Pᵀ a_j) G_jᵀ
+            RPt = ch.R_P.T
+            aP = ch.upper_axes_P or tuple(ca.mtimes(RPt, a[j]) for j in range(3))
+            W_P = ca.horzcat(ca.SX.zeros(3, 3), RPt) - (
+                ca.mtimes(aP[0], G[0].T) + ca.mtimes(aP[1], G[1].T)
+                + ca.mtimes(aP[2], G[2].T))
+            I_P = ca.SX(np.asarray(ch.pushrod_inertia_O, float))
+            X = ca.mtimes(I_P, W_P)
             for p in range(6):
                 for q_ in range(p, 6):
-                    Msym.add(p, q_, ca.dot(W[:, p], X[:, q_]))
+                    Msym.add(p, q_, ca.dot(W_P[:, p], X[:, q_]))
             # α_P at ν̇ = 0: −A_u q̈_up − Ȧ_u q̇_up, with q̈_up = −G b and ȧ_j = ω × a_j
             al_Pk = (a[0] * Gb[0] + a[1] * Gb[1] + a[2] * Gb[2]
                      - ca.cross(w_A, a[0]) * qd[0] - ca.cross(w_P, a[1]) * qd[1]
                      - ca.cross(w_A, a[2]) * qd[2])
+            wP_P = ca.mtimes(RPt, w_P)
+            euler = ca.mtimes(I_P, ca.mtimes(RPt, al_Pk + al0)) + ca.cross(
+                wP_P, ca.mtimes(I_P, wP_P))
             r_P = ch.Po - ch.O
-            m_P = m_P - (ca.mtimes(IO, al_Pk + al0) + ca.cross(w_P, ca.mtimes(IO, w_P))
+            m_P = m_P - (ca.mtimes(ch.R_P, euler)
                          + ch.pushrod_mass * ca.cross(r_P, a0 + ca.cross(al0, ch.O)))
         # the pushrod's moment about O through Wᵀ = [0; I] − G_upᵀ A_uᵀ, the upper-joint
         # forces through G_upᵀ

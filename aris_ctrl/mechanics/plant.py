@@ -528,9 +528,11 @@ def _forward_chain(lk, f: dict, qi) -> ChainKinematics:
     """One linkage's :class:`~aris_ctrl.mechanics.chains.ChainKinematics` from its forward
     kinematics ``f`` (:func:`chain_kinematics`) at angles ``qi``."""
     R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
+    t = ca.vertcat(0.0, -ca.sin(qi[1]), ca.cos(qi[1]))  # A3 = T3 = P rot1(Q2) e3, P axes
     return ChainKinematics(axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"],
                            Po=f["Po"], Ao=f["Ao"], A3=f["A3"], R_P=f["R_P"], R_A=f["R_A"],
-                           q=qi, **_chain_mass_data(lk))
+                           q=qi, upper_axes_P=(-t, ca.SX(np.array([[1.0], [0], [0]])), t),
+                           **_chain_mass_data(lk))
 
 
 def _inverse_chain(lk, p_Fo, R_F, branch: float):
@@ -583,9 +585,11 @@ def _inverse_chain(lk, p_Fo, R_F, branch: float):
 
     def at(R, base, v):
         return base + ca.mtimes(R, ca.SX(np.asarray(v, float).reshape(3, 1)))
+    t = ca.vertcat(0.0, -sq2, cq2)  # A3 = T3 in P's axes
     kin = ChainKinematics(axes=axes, O=O, A2=A2, F1=F1, Po=at(R_P, O, lk.pushrod_com),
                           Ao=at(R_A, A2, lk.arm_com), A3=at(R_A, A2, lk.coil_point), R_P=R_P,
-                          R_A=R_A, q=q, **_chain_mass_data(lk))
+                          R_A=R_A, q=q, upper_axes_P=(-t, ca.SX(np.array([[1.0], [0], [0]])), t),
+                          **_chain_mass_data(lk))
     return kin, q, reach, d[1] * nd_inv, ca.norm_2(w)
 
 
