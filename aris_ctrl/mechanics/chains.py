@@ -18,7 +18,8 @@ This module writes the *same equations* so that the structure is kept:
   then gives the lower-stinger rates (``L q̇_low = ω_P``, ``L = [a4 a5 a6]``).  Both 3 × 3
   inverses are adjugates over determinants.
 * **The mass matrix from the chain blocks.**  ``M_ν = M_F + Σ_i (pushrod_i + arm_i)``: the
-  pushrod turns about the fixed point O, ``Wᵀ I_O W`` with ``ω_P = W ν``; the arm is the
+  pushrod turns about the fixed point O, ``Wᵀ I_O W`` with ``ω_P = W ν``, formed in the
+  pushrod's own axes where ``I_O`` is constant; the arm is the
   flotor's rigid neighbour across the one-axis cross flexure, so its contribution is its
   spatial inertia about Fo (added to the flotor's: a composite body) plus a rank-two
   correction in ``g = ∂Q̇1/∂ν``.  Only the upper triangle is formed (M is symmetric), and

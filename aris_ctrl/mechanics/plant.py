@@ -364,7 +364,7 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     ``formulation`` (:data:`FORMULATIONS`) says how ``rhs``, ``outputs`` and ``dynamics``
     evaluate the reduced equations: ``"chains"`` chain by chain
     (:func:`aris_ctrl.mechanics.chains.flotor_twist_equations`: two 3 × 3 solves per linkage,
-    the mass matrix from the chain blocks; ~4× fewer instructions), ``"expanded"`` as the one
+    the mass matrix from the chain blocks; ~3.6× fewer instructions), ``"expanded"`` as the one
     symbolic graph of :meth:`aris_ctrl.mechanics.kane.KaneSystem.equations`.  They agree to
     round-off (on the constraint manifold: ``dynamics`` of the chains formulation takes the
     flotor's pose through linkage 1 and every linkage's own joints, so at angles that do not
