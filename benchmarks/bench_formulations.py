@@ -174,16 +174,19 @@ def figure2(plants, repeat: int) -> dict:
         t0 = time.perf_counter()
         r = run()
         first = time.perf_counter() - t0
-        runs = []
+        runs, cpu = [], []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             run()
             runs.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         res[form] = r
         med = statistics.median(runs)
         span = float(r.t[-1] - r.t[0])
         out[form] = {"wall_s": med, "first_call_s": first, "runs": runs, "simulated_s": span,
-                     "wall_per_10s": med * 10.0 / span, "event": str(r.event)}
+                     "wall_per_10s": med * 10.0 / span,
+                     "cpu_per_10s": statistics.median(cpu) * 10.0 / span,
+                     "event": str(r.event)}
     a, b = res["expanded"], res["chains"]
     n = min(len(a.t), len(b.t))
     out["max_state_difference"] = float(np.abs(a.x[:n] - b.x[:n]).max())
@@ -229,20 +232,25 @@ def report(R: dict) -> str:
          f"{_t(ev[new]['cpu_s'])} ({ins[new]['guarded rhs']} instr.)",
          _ratio(ev[old]["cpu_s"], ev[new]["cpu_s"]), "≤ 5 µs",
          "met" if ev[new]["cpu_s"] <= 5e-6 else "**missed**"),
-        ("figure 2, wall per 10 s simulated (compiled)", _t(f2[old]["wall_per_10s"]),
-         _t(f2[new]["wall_per_10s"]), _ratio(f2[old]["wall_per_10s"], f2[new]["wall_per_10s"]),
+        ("figure 2, wall per 10 s simulated (compiled; CPU time in parentheses)",
+         f"{_t(f2[old]['wall_per_10s'])} ({_t(f2[old].get('cpu_per_10s'))})",
+         f"{_t(f2[new]['wall_per_10s'])} ({_t(f2[new].get('cpu_per_10s'))})",
+         _ratio(f2[old]["wall_per_10s"], f2[new]["wall_per_10s"]),
          "≤ 20 ms", "met" if f2[new]["wall_per_10s"] <= 0.02 else "**missed**"),
     ]
     if cl:
         o, n = (cl.get(f, {}).get("wall_s") for f in (old, new))
+        oc, nc = (cl.get(f, {}).get("cpu_s") for f in (old, new))
         rows.append((f"{R.get('duration', 100):g} s of sampled closed loop (1 kHz, ZOH, RK4 "
-                     "in a `mapaccum`; compiled plant)", _t(o), _t(n), _ratio(o, n), "≤ 2 s",
+                     "in a `mapaccum`; compiled plant; CPU time in parentheses)",
+                     f"{_t(o)} ({_t(oc)})", f"{_t(n)} ({_t(nc)})", _ratio(o, n), "≤ 2 s",
                      "met" if n and n <= 2.0 else "**missed**"))
     if job:
         o, n = (job.get(f, {}).get("warm_s") for f in (old, new))
-        rows.append(("main job (`aris-design design designs/hinf_default.toml`), warm cache",
-                     _t(o), _t(n), _ratio(o, n), "≤ 30 s",
-                     "met" if n and n <= 30 else "**missed**"))
+        oc, nc = (job.get(f, {}).get("warm_cpu_s") for f in (old, new))
+        rows.append(("main job (`aris-design design designs/hinf_default.toml`), warm cache "
+                     "(CPU time in parentheses)", f"{_t(o)} ({_t(oc)})", f"{_t(n)} ({_t(nc)})",
+                     _ratio(o, n), "≤ 30 s", "met" if n and n <= 30 else "**missed**"))
     if comp:
         rows.append((f"first run's C compile of the plant (guarded rhs + rhs, inverse, "
                      f"outputs; old `{k_old}`, new `{k_new}`)", _t(c_old), _t(c_new),
@@ -327,14 +335,16 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     t0 = time.perf_counter()
     compiled_plant(plant)
     compile_s = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         inp = broadband_inputs(dp, Kd, spec.validation, duration)
         run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=k, c=c,
                                    noise=inp["noise"], compiled=True)
         runs.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     return {"formulation": form, "wall_s": statistics.median(runs), "runs": runs,
+            "cpu_s": statistics.median(cpu),
             "compile_or_load_s": compile_s, "duration_s": float(inp["t"][-1]),
             "n_samples": len(inp["t"]) - 1, "max_gap_ft": float(np.abs(run.gaps).max()),
             "max_force_lbf": float(np.abs(run.forces).max())}
@@ -347,15 +357,16 @@ def child_job(form: str) -> dict:
     from aris_ctrl.cli import main as cli_main
     from aris_ctrl.design.spec import designs_dir
 
-    walls = []
+    walls, cpu = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(2):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             rc = cli_main(["design", str(designs_dir() / DESIGN), "--out", tmp, "--force",
                            "--quiet"])
             walls.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
     return {"formulation": form, "cold_or_first_s": walls[0], "warm_s": walls[1],
-            "exit_code": rc}
+            "warm_cpu_s": cpu[1], "exit_code": rc}
 
 
 def _run_child(kind: str, form: str, extra=(), timeout: float = 1800.0) -> dict:
