@@ -128,8 +128,8 @@ class RigidBody:
     name: str
     frame: Frame
     masscenter: Point
-    mass: float
-    inertia: np.ndarray  # 3×3, body frame
+    mass: float  # or an SX expression (a parameter)
+    inertia: np.ndarray  # 3×3, body frame (or SX)
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,14 @@ class KaneEquations:
     qdot: ca.SX
     u_full: ca.SX
     udot_s: ca.SX
+
+
+def _nonzero(v) -> bool:
+    """A body's mass or inertia can contribute: a nonzero number, or an expression that is
+    not structurally zero."""
+    if isinstance(v, ca.SX):
+        return not v.is_zero()
+    return bool(np.any(v))
 
 
 def block_solve(Mat: ca.SX, rhs: ca.SX) -> ca.SX:
@@ -292,11 +300,13 @@ class KaneSystem:
 
     # ------------------------------------------------------------------ system
     def body(self, name: str, frame: Frame, masscenter: Point, mass: float, inertia):
-        """Add a rigid body (``inertia``: 3×3 central inertia in ``frame``)."""
-        I = np.asarray(inertia, dtype=float)
+        """Add a rigid body (``inertia``: 3×3 central inertia in ``frame``).  Mass and
+        inertia may be numbers or SX expressions (parameters of the equations)."""
+        I = ca.SX(inertia) if isinstance(inertia, ca.SX) else np.asarray(inertia, dtype=float)
         if I.shape != (3, 3):
             raise ValueError(f"{name}: inertia must be 3×3")
-        b = RigidBody(name, frame, masscenter, float(mass), I)
+        b = RigidBody(name, frame, masscenter,
+                      mass if isinstance(mass, ca.SX) else float(mass), I)
         self.bodies.append(b)
         return b
 
@@ -402,11 +412,11 @@ class KaneSystem:
             Fr += ca.mtimes(ca.jacobian(self.qdot, self.u).T, Qtot)
         for b in self.bodies:
             P, fr = b.masscenter, b.frame
-            if b.mass:
+            if _nonzero(b.mass):
                 a_abs = (P.acc + a0 + cross(al0, P.pos) + cross(w0, cross(w0, P.pos))
                          + 2 * cross(w0, P.vel))
                 Fr_star -= ca.mtimes(ca.jacobian(P.vel, self.u).T, b.mass * a_abs)
-            if np.any(b.inertia):
+            if _nonzero(b.inertia):
                 I_N = ca.mtimes([fr.R, ca.SX(b.inertia), fr.R.T])
                 w = fr.omega + w0
                 al = fr.alpha + al0 + cross(w0, fr.omega)
@@ -434,7 +444,7 @@ class KaneSystem:
         for b in self.bodies:
             v = b.masscenter.vel
             T += 0.5 * b.mass * ca.dot(v, v)
-            if np.any(b.inertia):
+            if _nonzero(b.inertia):
                 w_b = b.frame.components(b.frame.omega)
                 T += 0.5 * ca.dot(w_b, ca.mtimes(ca.SX(b.inertia), w_b))
         return T
