@@ -20,8 +20,9 @@ import numpy as np
 __all__ = ["run_chunked", "DEFAULT_CHUNK"]
 
 #: Steps per ``mapaccum`` call: large enough that the Python round trips do not matter
-#: (10 calls for 100 s at 1 kHz), small enough to build in a fraction of a second.
-DEFAULT_CHUNK = 10_000
+#: (100 calls for 100 s at 1 kHz, against ~40 µs of work per sample), small enough to build
+#: at once (measured on the sampled ARIS loop: 0.05 s for 1000 steps, 0.77 s for 10 000).
+DEFAULT_CHUNK = 1000
 
 _CACHE: dict = {}
 
