@@ -46,7 +46,7 @@ FLAG_SETS = (None, ("-O2", "-fPIC", "-shared"), ("-O3", "-march=native", "-fPIC"
 
 
 def _model(variant="low", umbilicals=False):
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -316,7 +316,7 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     from aris_ctrl.design import synthesis as syn
     from aris_ctrl.design.spec import design_model, designs_dir, load_design
     from aris_ctrl.design.validate import broadband_inputs, simulate_closed_loop
-    from aris_ctrl.io.gains import method_options
+    from aris_ctrl.design.methods import method_options
     from aris_ctrl.mechanics.plant import build_plant
 
     spec = load_design(designs_dir() / DESIGN)

@@ -53,40 +53,28 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..conventions import DIST_POINT, plant_input_names
 from ..model.data import Model
 from . import kane
 from .chains import ChainKinematics, FlotorLoads, chain_axes, flotor_twist_equations, ldl_solve
+from .linkage import (
+    CHAIN,
+    chain_inverse,
+    chain_kinematics,
+    home_branch,
+    pose_kinematics,
+    vee_jacobian,
+)
 
 __all__ = [
-    "CHAIN",
     "ArisPlant",
     "TruthModel",
     "build_plant",
     "build_truth",
-    "euler123",
-    "DIST_POINT",
     "FORMULATIONS",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
-    "STATE_NAMES",
 ]
-
-#: The linkage as data: (child, parent, axis, joint index within the linkage, sign).
-#: Both the symbolic engine pass and the plain forward kinematics interpret this table.
-CHAIN = (
-    ("R", "S", 3, 3, 1.0),
-    ("Q", "R", 2, 4, 1.0),
-    ("P", "Q", 1, 5, 1.0),
-    ("T", "P", 1, 1, 1.0),
-    ("A", "T", 3, 2, 1.0),
-    ("Fi", "A", 3, 0, -1.0),
-)
-
-STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
-
-#: The reference's test point for the direct force: 6 in along F1, F2, F3 from the mass
-#: centre, ft.
-DIST_POINT = (0.5, 0.5, 0.5)
 
 #: How :func:`build_plant` forms the reduced equations: ``"chains"`` (the default) chain by
 #: chain in flotor-twist coordinates (:mod:`aris_ctrl.mechanics.chains`), ``"expanded"``
@@ -99,116 +87,8 @@ OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "ki
                 "position_S", "udot", "accel", "gap")
 
 
-def INPUT_NAMES(n_act: int) -> tuple:
-    """Names of the plant's input vector: coil forces, direct and indirect disturbances."""
-    return (tuple(f"f_act{i + 1}" for i in range(n_act))
-            + ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z")
-            + ("as_x", "as_y", "as_z", "als_x", "als_y", "als_z"))
-
-
-def euler123(theta) -> ca.SX:
-    """DCM of body-fixed 1-2-3 angles: columns are the turned frame's axes in the original."""
-    return ca.mtimes([kane.rot(1, theta[0]), kane.rot(2, theta[1]), kane.rot(3, theta[2])])
-
-
-def _vee_jacobian(R: ca.SX, q: ca.SX) -> ca.SX:
-    """Columns j: vee(Rᵀ ∂R/∂q_j) — the body-axes angular velocity per unit q̇_j."""
-    cols = []
-    for j in range(q.size1()):
-        W = ca.mtimes(R.T, ca.jacobian(ca.vec(R), q[j]).reshape((3, 3)))
-        cols.append(ca.vertcat(W[2, 1], W[0, 2], W[1, 0]))
-    return ca.horzcat(*cols)
-
-
-def chain_kinematics(lk, qi, R_S=None):
-    """Plain forward kinematics of one linkage (no velocities).
-
-    Parameters
-    ----------
-    lk : params.Linkage
-    qi : SX, 6 × 1
-        The linkage's angles, reference order.
-
-    Returns
-    -------
-    dict
-        DCMs ``R_S``, ``R_R`` … ``R_F`` (columns: unit vectors in S) and positions (in S)
-        ``O``, ``A2``, ``Po``, ``F1``, ``Ao``, ``A3``, ``Fo``.
-    """
-    R = {"S": ca.SX(lk.R_S_Si)}
-    for child, parent, axis, j, sign in CHAIN:
-        R[child] = ca.mtimes(R[parent], kane.rot(axis, sign * qi[j]))
-    R["F"] = ca.mtimes(R["Fi"], ca.SX(lk.flotor_dcm.T))
-    O = ca.SX(lk.lower_stinger.reshape(3, 1))
-
-    def at(frame, base, v):
-        return base + ca.mtimes(R[frame], ca.SX(np.asarray(v).reshape(3, 1)))
-
-    A2 = at("P", O, lk.upper_stinger)
-    F1 = at("A", A2, lk.cross_flexure)
-    pts = dict(O=O, A2=A2, Po=at("P", O, lk.pushrod_com), F1=F1, Ao=at("A", A2, lk.arm_com),
-               A3=at("A", A2, lk.coil_point), Fo=at("Fi", F1, lk.flotor_com))
-    return {**{"R_" + k: v for k, v in R.items()}, **pts}
-
-
-def chain_inverse(lk, p_Fo: ca.SX, R_F: ca.SX, branch: float):
-    """Closed-form inverse kinematics of one linkage.
-
-    Given the flotor pose (mass centre ``p_Fo`` and DCM ``R_F``, in S), the cross flexure F1
-    and its axis are known; the arm turns about that axis by Q1 until the upper stinger is
-    one pushrod length from O (``a cos Q1 + b sin Q1 = c``, two roots; ``branch`` ±1 picks
-    the one continuous from home); the pushrod then points at the upper stinger, which fixes
-    Q2, Q3 (upper stinger) and, through the 3-2-1 sequence, Q4, Q5, Q6 (lower stinger).
-
-    Returns
-    -------
-    q : SX, 6 × 1
-    reach : SX scalar
-        ``c / √(a² + b²)``: |reach| < 1 reachable, = 1 at the singular (fully extended or
-        folded) configuration; the angles are clipped there instead of becoming NaN.
-    transmission : SX scalar
-        ``P2 · A2 = cos Q2 cos Q3``, the cosine of the angle between the pushrod and the
-        direction in which the arm swings about the cross flexure: 1 at home, 0 where the
-        chain Jacobian is singular (the pushrod in the plane of the arm and the flexure axis,
-        collinear with the arm when Q2 = 0: fully extended, reach → +1, or folded, −1).
-    length : SX scalar
-        |O F1|, the linkage's stator-to-flotor span, ft.
-    """
-    R_Fi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
-    F1 = p_Fo - ca.mtimes(R_Fi, ca.SX(lk.flotor_com.reshape(3, 1)))
-    w = ca.mtimes(R_Fi.T, F1 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→F1, F_i axes
-    c1, c2, c3 = (float(x) for x in lk.cross_flexure)
-    Lp = lk.pushrod_length
-    # A2 = F1 − A c, A = F_i rot3(Q1);  |w − rot3(Q1) c|² = Lp²
-    a = w[0] * c1 + w[1] * c2
-    b = w[1] * c1 - w[0] * c2
-    rhs = 0.5 * (ca.dot(w, w) + c1 * c1 + c2 * c2 + c3 * c3 - Lp * Lp) - w[2] * c3
-    rho = ca.sqrt(a * a + b * b)
-    reach = rhs / rho
-    q1 = ca.atan2(b, a) + branch * ca.acos(ca.fmin(1.0, ca.fmax(-1.0, reach)))
-    q1 = ca.atan2(ca.sin(q1), ca.cos(q1))
-    R_A = ca.mtimes(R_Fi, kane.rot(3, q1))
-    A2 = F1 - ca.mtimes(R_A, ca.SX(lk.cross_flexure.reshape(3, 1)))
-    d = ca.mtimes(R_A.T, A2 - ca.SX(lk.lower_stinger.reshape(3, 1)))  # O→A2, A axes
-    # rot3(−Q3) rot1(−Q2) (0, Lp, 0) = (Lp cQ2 sQ3, Lp cQ2 cQ3, −Lp sQ2) = d
-    q2 = ca.atan2(-d[2], ca.sqrt(d[0] * d[0] + d[1] * d[1]))
-    q3 = ca.atan2(d[0], d[1])
-    R_P = ca.mtimes([R_A, kane.rot(3, -q3), kane.rot(1, -q2)])
-    M = ca.mtimes(ca.SX(lk.R_S_Si).T, R_P)  # = rot3(Q4) rot2(Q5) rot1(Q6)
-    q4 = ca.atan2(M[1, 0], M[0, 0])
-    q5 = ca.atan2(-M[2, 0], ca.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2))
-    q6 = ca.atan2(M[2, 1], M[2, 2])
-    transmission = ca.cos(q2) * ca.cos(q3)  # P2 · A2: 1 at home, 0 when singular
-    return ca.vertcat(q1, q2, q3, q4, q5, q6), reach, transmission, ca.norm_2(w)
-
-
-def _home_branch(lk, p0, R0) -> float:
-    """Pick the inverse-kinematics root that gives Q1 = 0 at home."""
-    for branch in (1.0, -1.0):
-        q = chain_inverse(lk, ca.SX(p0.reshape(3, 1)), ca.SX(R0), branch)[0]
-        if abs(float(ca.evalf(q[0]))) < 1e-6:
-            return branch
-    raise ValueError(f"actuator {lk.index}: no inverse-kinematics root passes through home")
+#: Names of the plant's input vector (:func:`aris_ctrl.conventions.plant_input_names`).
+INPUT_NAMES = plant_input_names
 
 
 @dataclass
@@ -336,7 +216,7 @@ class ArisPlant:
 def _flotor_twist_map(R_H: np.ndarray, R_F: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
     """Jacobian (6 × len(q)) of the flotor twist [v in H axes; ω in F axes] wrt q̇."""
     Jv = ca.mtimes(ca.SX(R_H.T), ca.jacobian(p, q))
-    return ca.vertcat(Jv, _vee_jacobian(R_F, q))
+    return ca.vertcat(Jv, vee_jacobian(R_F, q))
 
 
 def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.ndarray,
@@ -349,13 +229,127 @@ def _flotor_loads(ks: kane.KaneSystem, F: kane.Frame, Fo: kane.Point, R_H: np.nd
     ks.torque(F, (1 - d_frame) * F.express(t_d) + d_frame * ca.mtimes(RH, t_d))
 
 
-def _pose_kinematics(x: ca.SX, R_H: np.ndarray, p0: np.ndarray):
-    """Flotor mass centre (S), DCM, and ẋ's kinematic half from the 12-state."""
-    r, th, v, w = x[0:3], x[3:6], x[6:9], x[9:12]
-    E = _vee_jacobian(euler123(th), th)  # ω_F = E θ̇
-    R_F = ca.mtimes(ca.SX(R_H), euler123(th))
-    p = ca.SX(p0.reshape(3, 1)) + ca.mtimes(ca.SX(R_H), r)
-    return p, R_F, ca.vertcat(v, ca.solve(E, w))
+def _linkage_constraints(ks: kane.KaneSystem, links, q, u, R_H):
+    """Linkage 1's kinematic differential equations (its joint rates from the twist through
+    its chain Jacobian J_1) and the velocity constraints J_i q̇_i − u_s = 0 of linkages
+    2…n (A_rs = the stack of J_i⁻¹, solved block by block); returns each chain's forward
+    kinematics."""
+    n_act = len(links)
+    fk = [chain_kinematics(lk, q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
+    J = [_flotor_twist_map(R_H, fk[i]["R_F"], fk[i]["Fo"], q[6 * i:6 * i + 6])
+         for i in range(n_act)]
+
+    u_s = u[0:6]
+    qd1 = kane.block_solve(J[0], u_s)
+    # q̈_1 = J_1⁻¹ (u̇_s − J̇_1 q̇_1): differentiate J_1, not its inverse
+    V = ca.SX.sym("V", 6)
+    J1dot_qd = ca.substitute(ca.jtimes(ca.mtimes(J[0], V), q[0:6], V), V, qd1)
+    qdd1 = kane.block_solve(J[0], ks.ud[0:6] - J1dot_qd)
+    ks.kinematic_equations(ca.vertcat(qd1, u[6:]), ca.vertcat(qdd1, ks.ud[6:]))
+    if n_act > 1:
+        B = ca.SX(6 * (n_act - 1), 6 * n_act)
+        for i in range(1, n_act):
+            rows = list(range(6 * (i - 1), 6 * i))
+            B[rows, list(range(6))] = -ca.SX.eye(6)
+            B[rows, list(range(6 * i, 6 * i + 6))] = J[i]
+        ks.constrain(dependent=range(6, 6 * n_act), B=B)
+    return fk
+
+
+def _linkage_bodies(ks: kane.KaneSystem, links, q, f_act) -> None:
+    """The pushrod and arm of every linkage (frames by the chain table), and its coil force
+    along the stator-fixed ``coil_direction`` at A3."""
+    for i, lk in enumerate(links):
+        qi = q[6 * i:6 * i + 6]
+        fr = {"S": ks.fixed_frame(ks.N, f"S{i + 1}", lk.R_S_Si)}
+        for child, parent, axis, j, sign in CHAIN[:5]:
+            fr[child] = ks.simprot(fr[parent], f"{child}{i + 1}", axis, sign * qi[j])
+        O = ks.point("O", ca.SX(lk.lower_stinger.reshape(3, 1)), ca.SX.zeros(3, 1),
+                     ca.SX.zeros(3, 1))
+        A2 = ks.point_fixed_in(fr["P"], O, lk.upper_stinger, f"A2_{i + 1}")
+        Po = ks.point_fixed_in(fr["P"], O, lk.pushrod_com, f"Po_{i + 1}")
+        Ao = ks.point_fixed_in(fr["A"], A2, lk.arm_com, f"Ao_{i + 1}")
+        A3 = ks.point_fixed_in(fr["A"], A2, lk.coil_point, f"A3_{i + 1}")
+        if lk.pushrod.mass or lk.pushrod.inertia.any():
+            ks.body(f"pushrod{i + 1}", fr["P"], Po, lk.pushrod.mass, lk.pushrod.inertia)
+        if lk.arm.mass or lk.arm.inertia.any():
+            ks.body(f"arm{i + 1}", fr["A"], Ao, lk.arm.mass, lk.arm.inertia)
+        ks.force(A3, f_act[i] * ca.SX(lk.coil_direction.reshape(3, 1)))
+
+
+def _flotor(ks: kane.KaneSystem, model: Model, fk, u, R_H, p0, direct, kq, cq, q):
+    """The flotor (orientation through linkage 1, velocities from the twist), the direct
+    disturbance ``(f_d, t_d, r_d, d_frame)``, the joint springs and dampers and the
+    umbilicals; returns the umbilicals' potential energy."""
+    RH = ca.SX(R_H)
+    f_d, t_d, r_d, d_frame = direct
+    R_F = fk[0]["R_F"]
+    F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
+    Fo = ks.point("Fo", fk[0]["Fo"], ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
+    ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
+    _flotor_loads(ks, F, Fo, R_H, f_d, t_d, r_d, d_frame)
+    ks.generalized_force(-kq * q - cq * ks.qdot)
+    V_umb = ca.SX(0)
+    for umb in model.umbilicals:  # parallel spring-damper at the flotor attachment point
+        Pu = ks.point_fixed_in(F, Fo, umb.flotor_point, umb.name)
+        delta = Pu.pos - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
+        ks.force(Pu, -umb.stiffness * delta - umb.damping * Pu.vel)
+        V_umb += 0.5 * umb.stiffness * ca.dot(delta, delta)
+    return V_umb
+
+
+def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb,
+                     a_s, al_s, formulation: str = "chains"):
+    """The Functions of the 12-state: ``rhs`` (closed-form inverse kinematics → Kane's
+    reduced equations, by ``formulation``), ``inverse``, ``outputs`` and
+    ``kinetic_energy``."""
+    links, n_act = model.linkages, model.n_actuators
+    u_s = u[0:6]
+    # simulation state → angles (closed-form inverse kinematics) → dynamics
+    x = ca.SX.sym("x", 12)
+    p_x, R_x, kin = pose_kinematics(x, R_H, p0)
+    if formulation == "expanded":
+        inv = [chain_inverse(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
+    else:  # the same inverse kinematics, with the frames the chains' equations need
+        inv = [_inverse_chain(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
+        kin_x, inv = [v[0] for v in inv], [v[1:] for v in inv]
+    q_x = ca.vertcat(*[v[0] for v in inv])
+    reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
+    if formulation == "expanded":
+        M_x, f_x = dynamics(q_x, x[6:12], *params)
+        ud = ca.solve(M_x, f_x)
+        T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
+    else:
+        RHx = ca.SX(R_H)
+        nu_x = ca.vertcat(ca.mtimes(RHx, x[6:9]), ca.mtimes(R_x, x[9:12]))
+        M_nu, f_nu = _twist_equations(model, kin_x, p_x, R_x, nu_x, params, R_H, p0)
+        nud = ldl_solve(M_nu, f_nu)  # ν̇ = [a_Fo; α_F], S axes
+        ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
+        T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
+    rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
+                      ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
+    inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
+                          ["q", "reach", "transmission", "length"])
+
+    # outputs: closure error of every chain, energies, accelerometer-free flotor acceleration
+    fk_fun = ca.Function("fk", [q], [ca.vertcat(*[ca.vertcat(f["Fo"], ca.vec(f["R_F"]))
+                                                  for f in fk])])
+    chains = fk_fun(q_x)
+    closure = []
+    for i in range(n_act):
+        ci = chains[12 * i:12 * i + 12]
+        closure.append(ca.fmax(ca.norm_inf(ci[0:3] - p_x),
+                               ca.norm_inf(ci[3:12] - ca.vec(R_x))))
+    accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
+    kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
+    kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
+    V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
+    outputs = ca.Function(
+        "aris_outputs", [x] + params,
+        [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
+         accel, gap],
+        ["x", "w", "k", "c", "r_d", "d_frame"], list(OUTPUT_NAMES))
+    return rhs, inverse, outputs, kinetic_fun
 
 
 def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
@@ -394,60 +388,12 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
     a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
 
-    fk = [chain_kinematics(lk, q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
-    J = [_flotor_twist_map(R_H, fk[i]["R_F"], fk[i]["Fo"], q[6 * i:6 * i + 6])
-         for i in range(n_act)]
-
     u_s = u[0:6]
     ks = kane.KaneSystem(q, u, t)
-    qd1 = kane.block_solve(J[0], u_s)
-    # q̈_1 = J_1⁻¹ (u̇_s − J̇_1 q̇_1): differentiate J_1, not its inverse
-    V = ca.SX.sym("V", 6)
-    J1dot_qd = ca.substitute(ca.jtimes(ca.mtimes(J[0], V), q[0:6], V), V, qd1)
-    qdd1 = kane.block_solve(J[0], ks.ud[0:6] - J1dot_qd)
-    ks.kinematic_equations(ca.vertcat(qd1, u[6:]), ca.vertcat(qdd1, ks.ud[6:]))
-    if n_act > 1:
-        B = ca.SX(6 * (n_act - 1), 6 * n_act)
-        for i in range(1, n_act):
-            rows = list(range(6 * (i - 1), 6 * i))
-            B[rows, list(range(6))] = -ca.SX.eye(6)
-            B[rows, list(range(6 * i, 6 * i + 6))] = J[i]
-        ks.constrain(dependent=range(6, 6 * n_act), B=B)
-    RH = ca.SX(R_H)
-    ks.base_motion(acc_origin=ca.mtimes(RH, a_s), alpha=ca.mtimes(RH, al_s))
-
-    # linkages: pushrod and arm bodies, coil forces
-    for i, lk in enumerate(links):
-        qi = q[6 * i:6 * i + 6]
-        fr = {"S": ks.fixed_frame(ks.N, f"S{i + 1}", lk.R_S_Si)}
-        for child, parent, axis, j, sign in CHAIN[:5]:
-            fr[child] = ks.simprot(fr[parent], f"{child}{i + 1}", axis, sign * qi[j])
-        O = ks.point("O", ca.SX(lk.lower_stinger.reshape(3, 1)), ca.SX.zeros(3, 1),
-                     ca.SX.zeros(3, 1))
-        A2 = ks.point_fixed_in(fr["P"], O, lk.upper_stinger, f"A2_{i + 1}")
-        Po = ks.point_fixed_in(fr["P"], O, lk.pushrod_com, f"Po_{i + 1}")
-        Ao = ks.point_fixed_in(fr["A"], A2, lk.arm_com, f"Ao_{i + 1}")
-        A3 = ks.point_fixed_in(fr["A"], A2, lk.coil_point, f"A3_{i + 1}")
-        if lk.pushrod.mass or lk.pushrod.inertia.any():
-            ks.body(f"pushrod{i + 1}", fr["P"], Po, lk.pushrod.mass, lk.pushrod.inertia)
-        if lk.arm.mass or lk.arm.inertia.any():
-            ks.body(f"arm{i + 1}", fr["A"], Ao, lk.arm.mass, lk.arm.inertia)
-        ks.force(A3, f_act[i] * ca.SX(lk.coil_direction.reshape(3, 1)))
-
-    # flotor: orientation through linkage 1, kinematics given by the twist directly
-    R_F = fk[0]["R_F"]
-    F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
-    Fo = ks.point("Fo", fk[0]["Fo"], ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
-    ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
-    _flotor_loads(ks, F, Fo, R_H, f_d, t_d, r_d, d_frame)
-    ks.generalized_force(-kq * q - cq * ks.qdot)
-    V_umb = ca.SX(0)
-    for umb in model.umbilicals:  # parallel spring-damper at the flotor attachment point
-        Pu = ks.point_fixed_in(F, Fo, umb.flotor_point, umb.name)
-        delta = Pu.pos - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
-        ks.force(Pu, -umb.stiffness * delta - umb.damping * Pu.vel)
-        V_umb += 0.5 * umb.stiffness * ca.dot(delta, delta)
-
+    fk = _linkage_constraints(ks, links, q, u, R_H)
+    ks.base_motion(acc_origin=ca.mtimes(ca.SX(R_H), a_s), alpha=ca.mtimes(ca.SX(R_H), al_s))
+    _linkage_bodies(ks, links, q, f_act)
+    V_umb = _flotor(ks, model, fk, u, R_H, p0, (f_d, t_d, r_d, d_frame), kq, cq, q)
     eq = ks.equations()
     params = [w_in, kq, cq, r_d, d_frame]
     if formulation == "expanded":
@@ -464,50 +410,9 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
     rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
-    # simulation state → angles (closed-form inverse kinematics) → dynamics
-    x = ca.SX.sym("x", 12)
-    p_x, R_x, kin = _pose_kinematics(x, R_H, p0)
-    if formulation == "expanded":
-        inv = [chain_inverse(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
-    else:  # the same inverse kinematics, with the frames the chains' equations need
-        inv = [_inverse_chain(lk, p_x, R_x, _home_branch(lk, p0, R_H)) for lk in links]
-        kin_x, inv = [v[0] for v in inv], [v[1:] for v in inv]
-    q_x = ca.vertcat(*[v[0] for v in inv])
-    reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
-    if formulation == "expanded":
-        M_x, f_x = dynamics(q_x, x[6:12], *params)
-        ud = ca.solve(M_x, f_x)
-        T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
-    else:
-        RHx = ca.SX(R_H)
-        nu_x = ca.vertcat(ca.mtimes(RHx, x[6:9]), ca.mtimes(R_x, x[9:12]))
-        M_nu, f_nu = _twist_equations(model, kin_x, p_x, R_x, nu_x, params, R_H, p0)
-        nud = ldl_solve(M_nu, f_nu)  # ν̇ = [a_Fo; α_F], S axes
-        ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
-        T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
-    rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
-                      ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
-    inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
-                          ["q", "reach", "transmission", "length"])
-
-    # outputs: closure error of every chain, energies, accelerometer-free flotor acceleration
-    fk_fun = ca.Function("fk", [q], [ca.vertcat(*[ca.vertcat(f["Fo"], ca.vec(f["R_F"]))
-                                                  for f in fk])])
-    chains = fk_fun(q_x)
-    closure = []
-    for i in range(n_act):
-        ci = chains[12 * i:12 * i + 12]
-        closure.append(ca.fmax(ca.norm_inf(ci[0:3] - p_x),
-                               ca.norm_inf(ci[3:12] - ca.vec(R_x))))
-    accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
-    kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
-    kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
-    V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
-    outputs = ca.Function(
-        "aris_outputs", [x] + params,
-        [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
-         accel, gap],
-        ["x", "w", "k", "c", "r_d", "d_frame"], list(OUTPUT_NAMES))
+    rhs, inverse, outputs, kinetic_fun = _state_functions(
+        model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb, a_s, al_s,
+        formulation)
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
                      dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates,
                      kinetic_energy=kinetic_fun, kane=eq,
@@ -526,7 +431,7 @@ def _chain_mass_data(lk) -> dict:
 
 def _forward_chain(lk, f: dict, qi) -> ChainKinematics:
     """One linkage's :class:`~aris_ctrl.mechanics.chains.ChainKinematics` from its forward
-    kinematics ``f`` (:func:`chain_kinematics`) at angles ``qi``."""
+    kinematics ``f`` (:func:`~aris_ctrl.mechanics.linkage.chain_kinematics`) at angles ``qi``."""
     R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
     t = ca.vertcat(0.0, -ca.sin(qi[1]), ca.cos(qi[1]))  # A3 = T3 = P rot1(Q2) e3, P axes
     return ChainKinematics(axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"],
@@ -536,10 +441,11 @@ def _forward_chain(lk, f: dict, qi) -> ChainKinematics:
 
 
 def _inverse_chain(lk, p_Fo, R_F, branch: float):
-    """:func:`chain_inverse` without trigonometry of the angles it finds: the frames follow
-    algebraically from the same quantities (cos and sin of Q1 from the circle's
-    ``a cos Q1 + b sin Q1 = c``, of Q2 and Q3 from the upper stinger's position, of Q4 from
-    the pushrod frame), so the right-hand side needs no second forward-kinematics pass.
+    """:func:`~aris_ctrl.mechanics.linkage.chain_inverse` without trigonometry of the angles
+    it finds: the frames follow algebraically from the same quantities (cos and sin of Q1
+    from the circle's ``a cos Q1 + b sin Q1 = c``, of Q2 and Q3 from the upper stinger's
+    position, of Q4 from the pushrod frame), so the right-hand side needs no second
+    forward-kinematics pass.
 
     Returns
     -------
@@ -663,7 +569,7 @@ def build_truth(model: Model) -> TruthModel:
     d_frame = ca.SX.sym("d_frame")
     pose, u = x[0:6], x[6:12]
     ks = kane.KaneSystem(pose, u)
-    p, R_F, kin = _pose_kinematics(x, R_H, p0)
+    p, R_F, kin = pose_kinematics(x, R_H, p0)
     ks.kinematic_equations(kin)
     RH = ca.SX(R_H)
     ks.base_motion(acc_origin=ca.mtimes(RH, w_in[6:9]), alpha=ca.mtimes(RH, w_in[9:12]))
