@@ -314,9 +314,10 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     _use_formulation(form)
     from aris_ctrl.analysis.compiled import compiled_plant
     from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.loop import discretize
+    from aris_ctrl.design.methods import method_options
     from aris_ctrl.design.spec import design_model, designs_dir, load_design
     from aris_ctrl.design.validate import broadband_inputs, simulate_closed_loop
-    from aris_ctrl.design.methods import method_options
     from aris_ctrl.mechanics.plant import build_plant
 
     spec = load_design(designs_dir() / DESIGN)
@@ -330,8 +331,8 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
     dp = design_plant(spec, G, model, info={})
     res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
-    Kd = syn.discretize(dp.to_physical(res.controller, name="Kc"), spec.sample_time,
-                        spec.discretization)
+    Kd = discretize(dp.to_physical(res.controller, name="Kc"), spec.sample_time,
+                    spec.discretization)
     t0 = time.perf_counter()
     compiled_plant(plant)
     compile_s = time.perf_counter() - t0
@@ -339,8 +340,8 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
         inp = broadband_inputs(dp, Kd, spec.validation, duration)
-        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=k, c=c,
-                                   noise=inp["noise"], compiled=True)
+        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], stiffness=k,
+                                   damping=c, noise=inp["noise"], compiled=True)
         runs.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     return {"formulation": form, "wall_s": statistics.median(runs), "runs": runs,

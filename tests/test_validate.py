@@ -199,3 +199,38 @@ def test_validate_design_end_to_end(nominal_plant, design):
     assert req.margin_db.shape[1] == 3 and np.isfinite(req.worst_margin_db)
     s = res.summary()
     assert s["robustness"] and s["times_s"]["broadband_simulated_s"] == pytest.approx(5.0)
+
+
+def test_sampled_loop_in_chunks_equals_one_mapaccum(nominal_plant, design, monkeypatch):
+    """The broadband path (chunks of one mapaccum, each sample's record returned by the step)
+    gives the same run, bit for bit, as one mapaccum over all samples and the outputs
+    evaluated again afterwards (the way it was done before)."""
+    import casadi as ca
+
+    from aris_ctrl.design import validate as V
+    from aris_ctrl.numerics import chunked
+
+    _, dp, Kc, Kd = design
+    h = float(Kd.dt)
+    t = np.arange(251) * h
+    S = np.zeros((len(t), 6))
+    S[:, 0] = 0.01 * np.sin(2 * np.pi * 7.0 * t)
+    S[:, 4] = 0.003 * np.cos(2 * np.pi * 3.0 * t)
+    noise = np.random.default_rng(2).normal(scale=1e-6, size=(len(t) - 1,
+                                                                len(dp.measurement_names)))
+    # four chunks, the last a short one
+    monkeypatch.setattr(V, "run_chunked", lambda *a, **k: chunked.run_chunked(*a, chunk=64))
+    run = simulate_closed_loop(nominal_plant, dp, Kd, t, S, stiffness=K_LOW, noise=noise,
+                               compiled=False)
+    L = V.NonlinearLoop(nominal_plant, dp, Kd, K_LOW, None)
+    a_fun = V.stator_function(S, t)
+    z, tt = ca.MX.sym("z", L.N), ca.MX.sym("t")
+    nz = ca.MX.sym("n", len(dp.measurement_names))
+    step = ca.Function("s", [z, tt, nz], [L.zoh_step(z, tt, a_fun, nz)])
+    Zs = np.array(step.mapaccum("all", len(t) - 1)(np.zeros(L.N), t[:-1].reshape(1, -1),
+                                                    noise.T))
+    ref = L.collect(t, np.hstack([np.zeros((L.N, 1)), Zs]).T, a_fun)
+    assert np.abs(run.z).max() > 0  # it moved
+    for name in ("z", "stator", "flotor_acc", "gaps", "forces"):
+        assert np.array_equal(getattr(run, name), getattr(ref, name)), name
+    assert run.min_transmission == ref.min_transmission

@@ -9,8 +9,9 @@ matrices inside the CasADi graph, and each coil is a first-order lag to its forc
   the controller's fast poles make the loop stiff).
 * **Sampled controller** — zero-order hold: one sample period per step, the plant integrated
   by RK4 with the coil forces exact (exponential response to the held command), the
-  controller's difference equation on the (optionally noisy) measurements, all in one
-  ``Function.mapaccum`` over the samples; the plant is compiled C when a compiler exists.
+  controller's difference equation on the (optionally noisy) measurements, in chunks of one
+  ``Function.mapaccum`` (:func:`aris_ctrl.numerics.chunked.run_chunked`), the step returning
+  what the run keeps of each sample; the plant is compiled C when a compiler exists.
 
 :class:`DwellRunner` measures transmissibility (stator → flotor acceleration, per axis) by
 sine dwells from one loop built once, with frequency and amplitude as parameters; each dwell
@@ -34,6 +35,7 @@ import numpy as np
 
 from ..conventions import AXES, STATOR_INPUT_NAMES, TRANSMISSION_LIMIT, renamed_keywords
 from ..errors import ArisError
+from ..numerics.chunked import run_chunked
 from .loop import closed_loop_matrices
 from .plant import DesignPlant
 
@@ -142,12 +144,22 @@ class NonlinearLoop:
         return ca.vertcat(xdot, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y),
                           self.wc * (self.kf * self.command(xk, y) - f))
 
-    def zoh_step(self, z, t, a_fun, noise, substeps: int = 1):
+    def record(self, out, f, a_s):
+        """What :meth:`collect` keeps of a sample, from the plant's outputs there: the
+        flotor's absolute acceleration, the gaps, the coil forces, the smallest
+        transmission and the stator's acceleration (one column)."""
+        acc = out["udot"] + a_s  # absolute: relative twist rate + stator's (small angles)
+        return ca.vertcat(acc, out["gap"], f, ca.mmin(ca.fabs(out["transmission"])), a_s)
+
+    def zoh_step(self, z, t, a_fun, noise, substeps: int = 1, record: bool = False):
         """Sampled controller: one sample period (RK4 plant, exact coil lag, the
-        controller's difference equation on the noisy measurement)."""
+        controller's difference equation on the noisy measurement); with ``record`` also
+        :meth:`record` of the sample's start, from the outputs the measurement used."""
         h = float(self.K.dt)
         x, xk, f = self.split(z)
-        _, y, _ = self.plant_terms(x, f, a_fun(t))
+        a_t = a_fun(t)
+        _, y, out = self.plant_terms(x, f, a_t)
+        rec = self.record(out, f, a_t) if record else None
         y = y + noise
         f_inf = self.kf * self.command(xk, y)
 
@@ -161,9 +173,13 @@ class NonlinearLoop:
             k3 = self.plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
             k4 = self.plant_terms(xs + hs * k3, f_at(t0 + hs), a_fun(t + t0 + hs))[0]
             xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.vertcat(xs, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y), f_at(h))
+        z_next = ca.vertcat(xs, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y), f_at(h))
+        return (z_next, rec) if record else z_next
 
-    def collect(self, t_grid, Z, a_fun) -> ClosedLoopRun:
+    def collect(self, t_grid, Z, a_fun, records=None) -> ClosedLoopRun:
+        """The run from its states ``Z`` (N × nz); ``records`` (:meth:`record` columns of
+        the first samples, as the sampled step returns them) are used as they are and only
+        the remaining samples evaluated."""
         if not np.all(np.isfinite(Z)):
             raise ArisError("the closed-loop run produced non-finite values")
         z = ca.MX.sym("z", self.N)
@@ -171,10 +187,12 @@ class NonlinearLoop:
         x, _, f = self.split(z)
         a_s = a_fun(t)
         _, _, out = self.plant_terms(x, f, a_s)
-        acc = out["udot"] + a_s  # absolute: relative twist rate + stator's (small angles)
-        tau = ca.mmin(ca.fabs(out["transmission"]))
-        fn = ca.Function("collect", [z, t], [acc, out["gap"], f, tau, a_s])
-        A_, G_, F_, T_, S_ = (np.array(v) for v in fn.map(len(t_grid))(Z.T, t_grid.reshape(1, -1)))
+        fn = ca.Function("collect", [z, t], [self.record(out, f, a_s)])
+        k = 0 if records is None else records.shape[1]
+        rest = np.array(fn.map(len(t_grid) - k)(Z[k:].T, t_grid[k:].reshape(1, -1)))
+        R = rest if records is None else np.hstack([records, rest])
+        n = self.n
+        A_, G_, F_, T_, S_ = R[0:6], R[6:6 + n], R[6 + n:6 + 2 * n], R[6 + 2 * n], R[7 + 2 * n:]
         return ClosedLoopRun(t=t_grid, z=Z, stator=S_.T, flotor_acc=A_.T, gaps=G_.T,
                              forces=F_.T, min_transmission=float(T_.min()),
                              sampled=self.sampled)
@@ -233,11 +251,14 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
             raise ArisError("the sampled loop's output grid must be its sample times")
         ny = len(dp.measurement_names)
         nz = ca.MX.sym("noise", ny)
-        step = ca.Function("zoh_step", [z, t, nz], [L.zoh_step(z, t, a_fun, nz, substeps)])
+        # the step returns what collect keeps of each sample; run in chunks of one mapaccum
+        step = ca.Function("zoh_step", [z, t, nz],
+                           list(L.zoh_step(z, t, a_fun, nz, substeps, record=True)))
         M = len(t_grid) - 1
         Nn = np.zeros((M, ny)) if noise is None else np.asarray(noise, float)
-        Zs = np.array(step.mapaccum("zoh_run", M)(z0, t_grid[:-1].reshape(1, -1), Nn.T))
+        Zs, (recs,) = run_chunked(step, z0, [t_grid[:-1].reshape(1, -1), Nn.T])
         Z = np.hstack([z0.reshape(-1, 1), Zs]).T
+        return L.collect(t_grid, Z, a_fun, recs)
     return L.collect(t_grid, Z, a_fun)
 
 
