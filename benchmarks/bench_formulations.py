@@ -126,7 +126,7 @@ def evaluation(plants, rounds: int) -> dict:
     return out
 
 
-def compile_times(plants, flag_sets=FLAG_SETS) -> dict:
+def compile_times(plants, flag_sets=FLAG_SETS, forms=FORMULATIONS) -> dict:
     """The plant's C on a cold cache: the guarded rhs, then ``compiled_plant``'s rhs,
     inverse and outputs (what a first simulation and a first closed-loop run compile)."""
     from aris_ctrl.analysis.compiled import compiled_plant, guarded_rhs
@@ -134,6 +134,8 @@ def compile_times(plants, flag_sets=FLAG_SETS) -> dict:
 
     out = {}
     for form, p in plants.items():
+        if form not in forms:
+            continue
         out[form] = {}
         for flags in flag_sets:
             if flags is not None and form == "expanded" and flags[0] != "-O2":
@@ -226,6 +228,8 @@ def report(R: dict) -> str:
         return None, ""
     c_old, k_old = first_total(old)
     c_new, k_new = first_total(new)
+    if c_old is None and R.get("compile_old_note"):
+        k_old = R["compile_old_note"]
     rows = [
         ("compiled right-hand side, one evaluation (CPU time per state, 1000-state batch)",
          f"{_t(ev[old]['cpu_s'])} ({ins[old]['guarded rhs']} instr.)",
@@ -384,7 +388,8 @@ def _run_child(kind: str, form: str, extra=(), timeout: float = 1800.0) -> dict:
 
 
 def run(repeat: int = 5, rounds: int = 30, closed_loop: bool = True, job: bool = True,
-        compile_cold: bool = True, duration: float = 100.0) -> dict:
+        compile_cold: bool = True, duration: float = 100.0,
+        compile_forms=FORMULATIONS) -> dict:
     with open("/proc/loadavg") as fh:
         load = fh.read().split()[0]
     R = {"load_at_start": float(load), "generated": time.strftime("%Y-%m-%d %H:%M %Z"),
@@ -398,7 +403,7 @@ def run(repeat: int = 5, rounds: int = 30, closed_loop: bool = True, job: bool =
     R["figure2"] = figure2(plants, repeat)
     if compile_cold:
         print("cold compile ...", flush=True)
-        R["compile"] = compile_times(plants)
+        R["compile"] = compile_times(plants, forms=compile_forms)
     if closed_loop:
         for form in FORMULATIONS:
             print(f"closed loop ({form}) ...", flush=True)
@@ -422,6 +427,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-closed-loop", action="store_true")
     ap.add_argument("--no-job", action="store_true")
     ap.add_argument("--no-compile", action="store_true", help="skip the cold compile")
+    ap.add_argument("--compile-formulations", nargs="+", default=list(FORMULATIONS),
+                    choices=FORMULATIONS, help="cold-compile only these (the expanded plant "
+                    "takes minutes of gcc)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -432,7 +440,7 @@ def main(argv=None) -> int:
         print(json.dumps(out), flush=True)
         return 0
     R = run(a.repeat, a.rounds, not a.no_closed_loop, not a.no_job, not a.no_compile,
-            a.duration)
+            a.duration, tuple(a.compile_formulations))
     if a.json:
         a.json.write_text(json.dumps(R, indent=1, default=str))
     print(report(R))
