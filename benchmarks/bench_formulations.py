@@ -200,15 +200,9 @@ SECTION = "## Old and new formulations (issue 16)"
 
 
 def _t(s) -> str:
-    if s is None:
-        return "—"
-    if s >= 120:
-        return f"{s / 60:.3g} min"
-    if s >= 1.0:
-        return f"{s:.3g} s"
-    if s >= 1e-3:
-        return f"{s * 1e3:.3g} ms"
-    return f"{s * 1e6:.3g} µs"
+    from benchmarks.run_all import fmt_t  # run_all imports this module: not at the top
+
+    return fmt_t(s)
 
 
 def _ratio(old, new) -> str:
