@@ -670,10 +670,10 @@ def _report_summary(R: dict) -> list[str]:
           f"{_verdict(b['build_s'], 5.0)} / {_verdict(ratio8, 100.0, False)} |",
           f"| one right-hand-side evaluation (in CasADi, per state of a 1000-state batch; "
           f"compiled: median of {e.get('eval_rounds', 0)} interleaved rounds) | "
-          f"{fmt_t(e['guarded_interpreted'])} | {fmt_t(e.get('guarded_compiled'))} (-O2)"
+          f"{fmt_t(e['guarded_interpreted'])} | {fmt_t(e.get('guarded_compiled'))} (-O1)"
           + (f"; {fmt_t(e['guarded_native'])} (-O3 -march=native)" if e.get("guarded_native")
              else "") + " | — | "
-          f"≤ 20 µs compiled | {_verdict(e.get('guarded_compiled'), 20e-6)} (-O2)"
+          f"≤ 20 µs compiled | {_verdict(e.get('guarded_compiled'), 20e-6)} (-O1)"
           + (f" / {_verdict(e['guarded_native'], 20e-6)} (native)" if e.get("guarded_native")
              else "") + " |",
           f"| one right-hand-side call from Python | {fmt_t(e['rhs_interpreted_call'])} | "
@@ -780,7 +780,7 @@ def _report_rhs(R: dict) -> list[str]:
          f"{fmt_t(e['guarded_interpreted'])} | — |"]
     if e.get("compiled"):
         bi = e.get("build_info") or {}
-        L.append(f"| guarded rhs, compiled (`gcc -O2`, the default) | same | "
+        L.append(f"| guarded rhs, compiled (`gcc -O1`, the default) | same | "
                  f"{fmt_t(e['guarded_compiled'])} (fastest round "
                  f"{fmt_t(e['guarded_compiled_min'])}) | "
                  f"{fmt_t(e['guarded_compiled_call'])} |")
@@ -931,7 +931,7 @@ def _closed_loop_runs(cl: dict, ref: dict, h: float, n_s: int) -> list[str]:
          f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
          "*compiled*: `compiled=True`, what `validate_design` passes "
          "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
-         "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
+         "`gcc -O1`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
          "Before the run, not in its time: model, plant, linearization and design plant "
          f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
          f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
