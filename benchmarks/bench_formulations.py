@@ -222,8 +222,7 @@ def report(R: dict) -> str:
         return None, ""
     c_old, k_old = first_total(old)
     c_new, k_new = first_total(new)
-    if c_old is None and R.get("compile_old_note"):
-        k_old = R["compile_old_note"]
+    old_cell = _t(c_old) if c_old is not None else R.get("compile_old_note", "—")
     rows = [
         ("compiled right-hand side, one evaluation (CPU time per state, 1000-state batch)",
          f"{_t(ev[old]['cpu_s'])} ({ins[old]['guarded rhs']} instr.)",
@@ -251,7 +250,7 @@ def report(R: dict) -> str:
                      _ratio(o, n), "≤ 30 s", "met" if n and n <= 30 else "**missed**"))
     if comp:
         rows.append((f"first run's C compile of the plant (guarded rhs + rhs, inverse, "
-                     f"outputs; old `{k_old}`, new `{k_new}`)", _t(c_old), _t(c_new),
+                     f"outputs; new `{k_new}`)", old_cell, _t(c_new),
                      _ratio(c_old, c_new), "≤ 15 s",
                      "met" if c_new and c_new <= 15 else "**missed**"))
     L = [SECTION, "",
