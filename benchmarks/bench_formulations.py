@@ -254,8 +254,8 @@ def report(R: dict) -> str:
                      _ratio(c_old, c_new), "≤ 15 s",
                      "met" if c_new and c_new <= 15 else "**missed**"))
     L = [SECTION, "",
-         f"Measured {R['generated']} by `benchmarks/bench_formulations.py` (through "
-         f"`run_all.py`), both formulations in the same run: `build_plant(model, "
+         f"Measured {R['generated']} by `benchmarks/bench_formulations.py` (alone or through "
+         f"`run_all.py --only formulations`), both formulations in the same run: `build_plant(model, "
          f"formulation=\"expanded\")` — Kane's M and f of the whole system as one graph, "
          f"the old path — and `formulation=\"chains\"`, the default "
          f"(`aris_ctrl.mechanics.chains`).  Load average {R['load_at_start']:g} at the start, "
@@ -289,12 +289,20 @@ def report(R: dict) -> str:
                          f"{_t(d['compiled_plant_s'])} | {_t(d['total_s'])} ({per}) |")
         L.append("")
     L += ["**What bounds the figures that miss.**  Figure 2: the ODE itself is a small part "
-          "(the chains right-hand side costs ~4 µs × ~520 evaluations ≈ 2 ms per run); the "
-          "rest is the simulator's Python around the integrator — chunking, the transmission "
-          "check on every output, locating the event by Brent's method on single-interval "
-          "integrations, and collecting the outputs (issue 16 item 2).  The sampled closed "
-          "loop: building the 100 000-step `mapaccum` (~7 s), four right-hand sides and one "
-          "outputs evaluation per sample, and the outputs evaluated again in `collect`.", ""]
+          "(~520 right-hand sides of a few µs per run); the rest is the simulator's Python "
+          "around the integrator — chunking, the transmission check on every output, "
+          "locating the event by Brent's method on single-interval integrations, collecting "
+          "the outputs (issue 16 item 2, not done).  The sampled closed loop (both columns "
+          "run the new loop: chunks of one 1000-step `mapaccum`, each sample's record "
+          "returned by the step, so neither builds a 100 000-step `mapaccum` nor evaluates "
+          "the outputs again): four right-hand sides and one outputs evaluation of the "
+          "compiled plant per sample, and CasADi's MX virtual machine for the rest of the "
+          "step (the controller's difference equation, the coil lags, the RK4 sums).  The "
+          "main job: the continuous-controller dwells (CVODES BDF with the interpreted "
+          "plant's exact Jacobian), the broadband run and the synthesis.  Compile: gcc on "
+          "~0.3 MB (rhs) and ~0.4 MB (outputs) of C; gcc alone on the guarded rhs took "
+          "1.7–2.5 s at `-O1` and 3.2 s at `-O2` when timed directly (the table's per-library "
+          "figures include CasADi's code generation and the load of the moment).", ""]
     return "\n".join(L)
 
 
