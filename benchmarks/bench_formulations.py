@@ -256,7 +256,8 @@ def report(R: dict) -> str:
     L = [SECTION, "",
          f"Measured {R['generated']} by `benchmarks/bench_formulations.py` (alone or through "
          f"`run_all.py --only formulations`), both formulations in the same run: "
-         f"`build_plant(model, formulation=\"expanded\")` — Kane's M and f of the whole system as one graph, "
+         f"`build_plant(model, formulation=\"expanded\")` — Kane's M and f of the whole "
+         f"system as one graph, "
          f"the old path — and `formulation=\"chains\"`, the default "
          f"(`aris_ctrl.mechanics.chains`).  Load average {R['load_at_start']:g} at the start, "
          f"{R.get('load_at_end', float('nan')):g} at the end (2 cores): wall times on a "
