@@ -322,20 +322,11 @@ def child_closed_loop(form: str, duration: float, repeat: int) -> dict:
     from aris_ctrl.design import synthesis as syn
     from aris_ctrl.design.loop import discretize
     from aris_ctrl.design.methods import method_options
-    from aris_ctrl.design.spec import design_model, designs_dir, load_design
     from aris_ctrl.design.validate import broadband_inputs, simulate_closed_loop
-    from aris_ctrl.mechanics.plant import build_plant
+    from benchmarks.run_all import _design_setup
 
-    spec = load_design(designs_dir() / DESIGN)
-    model = design_model(spec)
-    plant = build_plant(model)
-    from aris_ctrl.analysis.linearize import linearize
-    from aris_ctrl.design.spec import design_plant
-
-    k = np.concatenate([lk.stiffness for lk in model.linkages])
-    c = np.concatenate([lk.damping for lk in model.linkages])
-    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
-    dp = design_plant(spec, G, model, info={})
+    d = _design_setup()  # the design file's model, plant (this formulation), design plant
+    spec, plant, dp, k, c = d["spec"], d["plant"], d["dp"], d["k"], d["c"]
     res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
     Kd = discretize(dp.to_physical(res.controller, name="Kc"), spec.sample_time,
                     spec.discretization)
