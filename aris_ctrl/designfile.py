@@ -37,6 +37,12 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
                   time and stator acceleration, relative to the design file),
                   ``spectrum_factor`` (ISS-like level / requirement), ``output_rate_hz``.
+``[uncertainty]`` ranges of the uncertain parameters (``payload_mass``, ``payload_inertia``,
+                  ``umbilical_stiffness``, ``umbilical_damping``, ``coil_force_constant``,
+                  ``coil_bandwidth``, ``accelerometer_scale``: × nominal; ``delay_samples``:
+                  sample periods; ``pose_translation`` ft, ``pose_rotation`` rad) and the
+                  robust analysis's ``samples``, ``seed``, ``sequence``, ``vertices`` — units
+                  and defaults in :mod:`aris_ctrl.uncertainty`.
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ from pathlib import Path
 
 from .design_plant import MICRO_G, ActuatorData, DisturbanceData, SensorData, Weights
 from .errors import DesignFileError
+from .uncertainty import TABLE_KEYS as _UNCERTAINTY_KEYS
+from .uncertainty import UncertaintySpec, parse_table
 
 __all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
            "design_plant"]
@@ -96,6 +104,7 @@ class DesignSpec:
     force_limit: float
     synthesis: dict = field(default_factory=dict)
     validation: ValidationSpec = field(default_factory=ValidationSpec)
+    uncertainty: UncertaintySpec = field(default_factory=UncertaintySpec)
 
     @property
     def sample_time(self) -> float:
@@ -198,7 +207,7 @@ def load_design(path) -> DesignSpec:
         raise DesignFileError(path, None, "*", f"valid TOML ({exc})") from exc
     rd = _Reader(path, doc)
     top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
-           "validation"}
+           "validation", "uncertainty"}
     for k in doc:
         if k not in top:
             rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
@@ -333,6 +342,8 @@ def load_design(path) -> DesignSpec:
         output_rate_hz=rd.number(v, "validation", "output_rate_hz", vd.output_rate_hz,
                                  positive=True))
 
+    uncertainty = parse_table(rd, rd.table("uncertainty", _UNCERTAINTY_KEYS))
+
     return DesignSpec(
         path=path, sha256=hashlib.sha256(raw).hexdigest(),
         name=rd.string(d, "design", "name", path.stem),
@@ -343,7 +354,7 @@ def load_design(path) -> DesignSpec:
                                  choices=("tustin", "zoh")),
         compare=tuple(compare), actuators=act, sensors=sens, disturbance=dist,
         weights=weights, rattle_space=rattle, force_limit=flim, synthesis=synthesis,
-        validation=val)
+        validation=val, uncertainty=uncertainty)
 
 
 def design_model(spec: DesignSpec):
