@@ -75,6 +75,8 @@ __all__ = [
     "DesignPlant",
     "build_design_plant",
     "acceleration_weight",
+    "with_acceleration_outputs",
+    "write_matrices",
     "load_design_plant",
     "AXES",
     "ACC_NAMES",
@@ -237,7 +239,7 @@ def _static(D, inputs, outputs, name):
                  inputs=list(inputs), outputs=list(outputs), name=name, dt=0)
 
 
-def _with_acceleration_outputs(G: ct.StateSpace) -> ct.StateSpace:
+def with_acceleration_outputs(G: ct.StateSpace) -> ct.StateSpace:
     """Append the flotor's absolute acceleration (6) to a linear ARIS model's outputs."""
     names = list(G.input_labels)
     if list(G.state_labels[6:12]) != ["vx", "vy", "vz", "wx", "wy", "wz"]:
@@ -387,7 +389,7 @@ class DesignPlant:
         out = []
         for suf in suffixes:
             target = path.with_suffix(suf)
-            out.append(_write_matrices(target, data))
+            out.append(write_matrices(target, data))
         return out
 
     def describe(self) -> dict:
@@ -399,7 +401,9 @@ class DesignPlant:
                 **self.info}
 
 
-def _write_matrices(target: Path, data: dict) -> Path:
+def write_matrices(target: Path, data: dict) -> Path:
+    """Write ``data`` (arrays; name lists as object arrays) to ``target`` (.npz or .mat),
+    whole: a temporary file, then a rename."""
     import scipy.io
 
     tmp = target.with_name(target.name + ".tmp")
@@ -514,7 +518,7 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
         raise ArisError("sensor noise densities must be positive (the synthesis needs a "
                         "full-rank measurement noise)")
 
-    G = _with_acceleration_outputs(linear)
+    G = with_acceleration_outputs(linear)
     inputs_G = list(G.input_labels)
     f_cols = [inputs_G.index(f"f_act{k + 1}") for k in range(n)]
     meas = [f"{h.name}_a{c}" for h in heads for c in "xyz"] + [f"gap{k + 1}" for k in range(n)]
