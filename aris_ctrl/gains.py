@@ -24,6 +24,7 @@ import numpy as np
 from .errors import ArisError
 
 __all__ = ["write_gain_files", "read_gain_file", "run_design", "DesignReport",
+           "write_loop_files",
            "GainFileExistsError", "versions"]
 
 
@@ -288,8 +289,28 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
                      outputs=list(dp.command_names))
     report.files = write_gain_files(out_dir, spec.name, Kd_named, prov, force=force)
+    report.files += write_loop_files(out_dir, spec.name, dp)
     times["total"] = time.perf_counter() - t0
     return report
+
+
+def write_loop_files(out_dir, name: str, dp) -> list[Path]:
+    """Write the physical open loop the design was judged on — coil commands (A) →
+    measurements (heads ft/s², gaps ft), coil lags included — as ``NAME_loop.npz`` and
+    ``NAME_loop.mat`` (``A, B, C, D``, ``dt = 0``: continuous, ``input_names``,
+    ``output_names``, ``state_names``), so that any tool can recompute the margins with the
+    gain file's controller (``u = K y``; ``L_in = −K G``)."""
+    from .design_plant import write_matrices
+
+    G = dp.analysis_plant()
+    G = G[list(dp.measurement_names), list(dp.command_names)]
+    data = {"A": np.asarray(G.A), "B": np.asarray(G.B), "C": np.asarray(G.C),
+            "D": np.asarray(G.D), "dt": 0.0,
+            "input_names": np.array(list(G.input_labels), dtype=object),
+            "output_names": np.array(list(G.output_labels), dtype=object),
+            "state_names": np.array(list(G.state_labels), dtype=object)}
+    out_dir = Path(out_dir)
+    return [write_matrices(out_dir / f"{name}_loop{s}", data) for s in (".npz", ".mat")]
 
 
 def method_options(method: str, synthesis: dict) -> dict:

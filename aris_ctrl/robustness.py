@@ -354,6 +354,9 @@ _WORST = {
 }
 
 
+_FREQUENCY_METRICS = ("peak_db", "t0.1_db", "t10_db", "pass_through_db")
+
+
 def _scalars(m: dict) -> dict:
     t = m["transmissibility_db"]
     return {"max_real_part_sampled": m["sampled"]["max_real_part"],
@@ -465,12 +468,18 @@ def sampled_analysis(spec, dp, Kc, Kd, *, model=None, uset: UncertaintySet | Non
         if progress is not None:
             progress(f"{kind} {idx}")
     worst = {}
+    stable_ = [r["detail"]["sampled"]["stable"] and r["detail"]["continuous"]["stable"]
+               for r in records]
     for key, (how, label) in _WORST.items():
-        vals = np.array([r[key] for r in records], float)
+        # a frequency response of an unstable member means nothing: the transmissibility
+        # figures are judged over the stable members (instability is its own verdict)
+        pool = [r for r, ok in zip(records, stable_, strict=True) if ok] \
+            if key in _FREQUENCY_METRICS and any(stable_) else records
+        vals = np.array([r[key] for r in pool], float)
         vals = np.where(np.isnan(vals), -np.inf if how != "min" else np.inf, vals)
         j = int(np.argmax(vals) if how == "max" else np.argmin(vals) if how == "min"
                 else np.argmax(np.abs(vals)))
-        r = records[j]
+        r = pool[j]
         worst[key] = {"value": float(vals[j]), "label": label, "kind": r["kind"],
                       "index": r["index"], "theta": uset.as_dict(r["theta"])}
         dt_ = r["detail"]

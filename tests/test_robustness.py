@@ -176,3 +176,39 @@ def test_requirements_verdicts(hinf_loop, nominal_plant):
     assert S.envelope_db["max"].shape == (120, 6)
     assert np.all(S.envelope_db["max"] >= S.envelope_db["min"])
     assert math.isfinite(S.worst["input_alpha"]["value"])
+
+
+def test_loop_files_hold_the_judged_open_loop(hinf_loop, tmp_path):
+    """NAME_loop.npz / .mat: the coil commands → measurements loop with the coil lags,
+    continuous (dt = 0), with its names — the same frequency response as the design's."""
+    import scipy.io
+
+    from aris_ctrl.gains import write_loop_files
+
+    dp = hinf_loop["dp"]
+    files = write_loop_files(tmp_path, "x", dp)
+    assert [f.name for f in files] == ["x_loop.npz", "x_loop.mat"]
+    with np.load(files[0]) as z:
+        G = ct.ss(z["A"], z["B"], z["C"], z["D"])
+        assert float(z["dt"]) == 0.0
+        assert list(z["input_names"]) == list(dp.command_names)
+        assert list(z["output_names"]) == list(dp.measurement_names)
+    m = scipy.io.loadmat(files[1])
+    assert [str(np.ravel(s)[0]).strip() for s in np.ravel(m["output_names"])] == list(
+        dp.measurement_names)
+    ref = R.loop_plant(dp.analysis_plant(), dp)
+    w = 2 * np.pi * np.array([1e-3, 0.1, 10.0])
+    np.testing.assert_allclose(np.asarray(G.frequency_response(w).complex),
+                               np.asarray(ref.frequency_response(w).complex), rtol=1e-12)
+    assert G.nstates == dp.linear.nstates + dp.n_act  # the plant and one lag per coil
+
+
+def test_cli_bad_design_file_exits_2(tmp_path, capsys):
+    from aris_ctrl.cli import main
+
+    f = tmp_path / "bad.toml"
+    f.write_text('[design]\nmethod = "hinf"\nsample_rate_hz = 1000.0\n'
+                 '[uncertainty]\npayload_mass = [1.2, 0.9]\n')
+    assert main(["robustness", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "[uncertainty] key 'payload_mass'" in err and str(f) in err
