@@ -24,7 +24,7 @@ import numpy as np
 from .errors import ArisError
 
 __all__ = ["write_gain_files", "read_gain_file", "run_design", "DesignReport",
-           "write_loop_files",
+           "write_loop_files", "jsonable",
            "GainFileExistsError", "versions"]
 
 
@@ -54,18 +54,22 @@ def versions() -> dict:
             "cvxpy": cvxpy.__version__, "clarabel": getattr(clarabel, "__version__", "?")}
 
 
-def _jsonable(v):
+def jsonable(v):
+    """Plain JSON data: arrays → lists, numpy scalars → Python, non-finite floats → None,
+    paths → str."""
     if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
+        return {str(k): jsonable(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
+        return jsonable(v.tolist())
     if isinstance(v, np.floating | float):
         v = float(v)
         return v if math.isfinite(v) else None
     if isinstance(v, np.integer):
         return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
     if isinstance(v, Path):
         return str(v)
     return v
@@ -90,7 +94,7 @@ def write_gain_files(out_dir, name: str, K: ct.StateSpace, provenance: dict,
         raise GainFileExistsError(f"gain file(s) exist: {', '.join(existing)} (use force to "
                                   "overwrite)")
     dt = float(K.dt) if K.dt not in (None, True) else 0.0
-    prov = _jsonable(provenance)
+    prov = jsonable(provenance)
     data = {"A": np.asarray(K.A), "B": np.asarray(K.B), "C": np.asarray(K.C),
             "D": np.asarray(K.D), "dt": dt, "sample_time": dt,
             "input_names": list(K.input_labels), "output_names": list(K.output_labels)}
@@ -165,7 +169,7 @@ class DesignReport:
             out["validation"] = self.validation.summary()
         if self.requirement is not None:
             out["requirement"] = self.requirement.summary()
-        return _jsonable(out)
+        return jsonable(out)
 
 
 def run_design(design_path, out_dir=None, force: bool = False, validate: bool | None = None,

@@ -140,20 +140,9 @@ def analyse(spec, Kd, *, n_samples=None, vertices=True, mu_points=40, margin_poi
 
 
 def _jsonable(v):
-    """Plain JSON data (arrays → lists, non-finite floats → None)."""
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        return float(v) if math.isfinite(v) else None
-    return v
+    from ..gains import jsonable
+
+    return jsonable(v)
 
 
 def _plots(res: dict, out: Path) -> list[str]:
