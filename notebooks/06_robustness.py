@@ -1,0 +1,121 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Margins, the uncertainty set and μ
+#
+# The shipped H∞ design meets its isolation numbers on the nominal plant.  Here are the
+# numbers a control engineer checks first: balanced disk margins from
+# `control.disk_margins` (loop convention `u = K y`, so `L_in = −K G` at the coil commands),
+# the classic gain and phase margins loop at a time, the design file's uncertainty set, and
+# the structured singular value of the loop written as an LFT in the real parameters.
+# (`aris-design robustness DESIGN.toml` does all of it with more samples and finer grids.)
+
+# %%
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from aris_ctrl import margins as mg
+from aris_ctrl import robustness as R
+from aris_ctrl.designfile import designs_dir
+from aris_ctrl.gains import run_design
+from aris_ctrl.uncertainty import UncertaintySet
+
+rep = run_design(designs_dir() / "hinf_default.toml", Path(tempfile.mkdtemp()), validate=False)
+dp, Kc, Kd, spec = rep.design_plant, rep.controller, rep.controller_d, rep.spec
+Gu = R.loop_plant(dp.analysis_plant(), dp)  # coil commands (A) → measurements
+
+# %% [markdown]
+# ## Disk margins at the plant input, sampled loop
+
+# %%
+m = mg.loop_margins(Gu, Kd, n=80, outputs=False)
+mi = m["input"]
+print(f"multiloop input α = {mi['alpha']:.3f} at {mi['frequency_hz']:.3g} Hz "
+      f"(±{mi['gain_margin_db']:.1f} dB, ±{mi['phase_margin_deg']:.1f}°)")
+for lm in m["loops"]:
+    print(f"{lm['channel']}: disk α {lm['disk_alpha']:.2f}, GM {lm['gain_margin_db']:.1f} dB, "
+          f"PM {lm['phase_margin_deg']:.0f}°")
+fig, ax = plt.subplots()
+ax.semilogx(m["curves"]["freqs_hz"], m["curves"]["input_alpha"])
+ax.axhline(0.5, ls=":", color="C3")
+ax.set(xlabel="frequency (Hz)", ylabel="balanced disk margin α", title="input, sampled loop")
+# The multiloop margin can only be smaller than the smallest loop-at-a-time one:
+assert m["input"]["alpha"] <= min(lm["disk_alpha"] for lm in m["loops"]) + 1e-9
+
+# %% [markdown]
+# ## The uncertainty set
+#
+# Payload mass and inertia 0.7–1.3 ×, each umbilical's stiffness and damping 0.5–2 ×, coil
+# force constant ±10 %, bandwidth ±20 %, 0–2 samples of extra delay, accelerometer scale
+# ±2 %, and the operating pose over the rattle space.
+
+# %%
+U = UncertaintySet.from_spec(spec)
+for p in U.parameters:
+    print(f"{p.name:30s} [{p.low:g}, {p.high:g}] {p.unit}")
+
+# %% [markdown]
+# ## μ: guaranteed robust stability
+#
+# Payload mass and the coils' force constant pulled out of the loop as an LFT (each
+# component its own real δ).  `1/max μ` is the factor by which that box may grow before
+# some member of it is unstable; below 1, some member inside the box is unstable.
+
+# %%
+from aris_ctrl.designfile import design_model  # noqa: E402
+
+model = design_model(spec)
+lft = R.parametric_lft(dp, Kc, model, U, parameters=("payload_mass", "coil_force_constant"))
+f = np.r_[0.0, np.logspace(-4, 2.5, 10)]
+mu = R.mu_analysis(lft, f, performance=False)
+print(f"μ peak {mu['rs_peak']:.2f} at {mu['rs_peak_hz']:.3g} Hz → stable for the box × "
+      f"{mu['rs_margin']:.2f}")
+fig, ax = plt.subplots()
+ax.semilogx(np.where(f > 0, f, 3e-5), mu["mu_rs"], "o-")
+ax.axhline(1, color="k", lw=1)
+ax.set(xlabel="frequency (Hz; first point ω = 0)", ylabel="μ (upper bound)")
+
+# %% [markdown]
+# The guarantee against a sampled check: raise every coil's gain together until the
+# continuous loop goes unstable.  μ (over independent per-coil gains *and* the mass) can
+# never promise more than that ray allows.
+
+# %%
+from dataclasses import replace  # noqa: E402
+
+
+def unstable(scale):
+    act = replace(dp.actuators, force_per_ampere=dp.actuators.force_per_ampere * scale)
+    G = replace(dp, actuators=act).analysis_plant()
+    return np.linalg.eigvals(R.close_loop(G, Kc, dp).A).real.max() >= 0
+
+
+lo, hi = 1.0, 3.0
+for _ in range(25):
+    mid = 0.5 * (lo + hi)
+    lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+coil = next(p for p in lft.parameters if p["name"] == "coil_force_constant")
+delta_star = (hi - coil["centre"]) / coil["half_width"]
+print(f"all coils {100 * (hi - 1):.1f} % high: unstable; in δ units {delta_star:.2f}"
+      f" ≥ μ margin {mu['rs_margin']:.2f}")
+assert mu["rs_margin"] <= (hi - coil["centre"]) / coil["half_width"] + 1e-9
+
+# %% [markdown]
+# ## Why the first designs do not hold
+#
+# The loop nearly cancels the umbilicals' stiffness at DC (positive gap feedback): the
+# quasi-static net stiffness is small, so a few per cent of coil gain decides stability, the
+# disk margin's minimum sits near 1–10 mHz, and μ peaks at ω = 0.  Raising the apparent mass
+# with acceleration feedback instead of cancelling the stiffness is the retune (issue 13,
+# another helper); this notebook's numbers are the before picture.
