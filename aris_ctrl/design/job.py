@@ -24,9 +24,10 @@ from ..mechanics.plant import build_plant
 from . import synthesis as syn
 from .loop import discretize, stability_margins
 from .methods import method_options, output_feedback_methods
+from .plant import write_matrices
 from .spec import DesignSpec, design_model, design_plant, load_design
 
-__all__ = ["DesignReport", "run_design"]
+__all__ = ["DesignReport", "run_design", "write_loop_files"]
 
 
 @dataclass
@@ -145,6 +146,7 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
                      outputs=list(dp.command_names))
     report.files = write_gain_files(out_dir, spec.name, Kd_named,
                                     _provenance(report, model), force=force)
+    report.files += write_loop_files(out_dir, spec.name, dp)
     times["total"] = time.perf_counter() - t0
     return report
 
@@ -242,3 +244,35 @@ def _provenance(report: DesignReport, model) -> dict:
     if report.requirement is not None:
         prov["requirement"] = report.requirement.summary()
     return prov
+
+
+def write_loop_files(out_dir, name: str, dp) -> list[Path]:
+    """Write the physical open loop the design was judged on — coil commands (A) →
+    measurements (heads ft/s², gaps ft), coil lags included — as ``NAME_loop.npz`` and
+    ``NAME_loop.mat`` (``A, B, C, D``, ``dt = 0``: continuous, ``input_names``,
+    ``output_names``, ``state_names``), so that any tool can recompute the margins with the
+    gain file's controller (``u = K y``; ``L_in = −K G``).
+
+    Parameters
+    ----------
+    out_dir : path
+        The gain files' folder.
+    name : str
+        The design's name.
+    dp : DesignPlant
+        The design plant whose :meth:`~aris_ctrl.design.plant.DesignPlant.analysis_plant`
+        is written.
+
+    Returns
+    -------
+    list of Path
+    """
+    G = dp.analysis_plant()
+    G = G[list(dp.measurement_names), list(dp.command_names)]
+    data = {"A": np.asarray(G.A), "B": np.asarray(G.B), "C": np.asarray(G.C),
+            "D": np.asarray(G.D), "dt": 0.0,
+            "input_names": np.array(list(G.input_labels), dtype=object),
+            "output_names": np.array(list(G.output_labels), dtype=object),
+            "state_names": np.array(list(G.state_labels), dtype=object)}
+    out_dir = Path(out_dir)
+    return [write_matrices(out_dir / f"{name}_loop{s}", data) for s in (".npz", ".mat")]
