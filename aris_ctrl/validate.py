@@ -394,15 +394,18 @@ class DwellRunner:
         Length of each dwell, in periods (≥ 2: one to settle, one to measure).
     points_per_period : int
         Output points per period (continuous loop).
+    compiled : bool
+        Sampled loop: the plant as compiled C when a compiler exists (false: interpreted,
+        e.g. for a perturbed model whose C is not cached).
     """
 
     def __init__(self, plant, dp, K, *, Kc=None, periods: float = 2.0,
-                 points_per_period: int = 64, k=None, c=None):
+                 points_per_period: int = 64, k=None, c=None, compiled: bool = True):
         self.dp, self.K = dp, K
         self.Kc = Kc if Kc is not None else K
         self.periods = float(periods)
         self.sampled = K.dt not in (0, None)
-        self.L = _Loop(plant, dp, K, k, c, compiled=self.sampled)
+        self.L = _Loop(plant, dp, K, k, c, compiled=compiled and self.sampled)
         L = self.L
         self._A, self._B, _, _ = closed_loop_matrices(dp, self.Kc)  # the starting states
         z = ca.MX.sym("z", L.N)
@@ -432,14 +435,19 @@ class DwellRunner:
             self._Cy, self._Dyf = G.C[mi], G.D[np.ix_(mi, fi)]  # y = Cy x + Dyf f (a_s = 0)
             self._tustin = _tustin_map(self.Kc, K)
 
-    def __call__(self, f_hz: float, axis: int, amp: float) -> tuple[complex, ClosedLoopRun]:
+    def __call__(self, f_hz: float, axis: int, amp: float,
+                 offset=None) -> tuple[complex, ClosedLoopRun]:
         """Measured ``T_axis,axis(f)`` (complex) and the run, for the stator acceleration
-        ``amp · sin(2π f t)`` on ``axis`` (0–5: x, y, z, roll, pitch, yaw)."""
+        ``amp · sin(2π f t)`` on ``axis`` (0–5: x, y, z, roll, pitch, yaw); ``offset``
+        (6: ft, rad), optional, is added to the starting pose (an operating pose away from
+        home)."""
         omega = 2 * math.pi * f_hz
         av = np.zeros(6)
         av[axis] = amp
         pv = np.r_[f_hz, av]
         zc = _steady_state(self._A, self._B, axis, amp, omega)
+        if offset is not None:
+            zc[:6] += np.asarray(offset, float)
         L = self.L
         if not self.sampled:
             z0 = zc
