@@ -77,11 +77,12 @@ import numpy as np
 
 from .errors import ArisError
 
-__all__ = ["CampaignError", "CampaignMismatchError", "CampaignInputs", "CampaignResult",
-           "campaign_inputs", "run_sample", "run_campaign", "read_records", "read_manifest",
-           "summarize", "write_summary", "plot_campaign", "continuous_from_discrete",
-           "sample_controllers", "plant_for", "sample_seed", "record_schema",
-           "rerun_command", "AXES", "CONNECT_TIMEOUT_S"]
+__all__ = ["CampaignError", "CampaignMismatchError", "CampaignWarning", "CampaignInputs",
+           "CampaignResult", "campaign_inputs", "run_sample", "run_campaign", "read_records",
+           "read_manifest", "summarize", "summary_text", "write_summary", "plot_campaign",
+           "continuous_from_discrete", "sample_controllers", "plant_for",
+           "nominal_linearization", "sample_seed", "record_schema", "rerun_command", "AXES",
+           "CONNECT_TIMEOUT_S"]
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: How long a client waits for ``--scheduler ADDRESS`` before giving up, s.
@@ -102,6 +103,11 @@ class CampaignError(ArisError):
 
 class CampaignMismatchError(CampaignError):
     """``OUT`` holds results of a different design, model, gain file or seed."""
+
+
+class CampaignWarning(UserWarning):
+    """Something about a campaign's inputs worth knowing (a gain file written from another
+    version of the design file, say) that does not stop it."""
 
 
 # --------------------------------------------------------------------------- inputs
@@ -187,10 +193,10 @@ def campaign_inputs(design, gains=None) -> CampaignInputs:
     if prov.get("design_sha256") not in (None, spec.sha256):
         warnings.warn(f"{gains} was written from another version of {spec.path} (SHA-256 "
                       f"{str(prov['design_sha256'])[:12]}…, the file is {spec.sha256[:12]}…); "
-                      "its controller is used as it is", stacklevel=2)
+                      "its controller is used as it is", CampaignWarning, stacklevel=2)
     if prov.get("model_sha256") not in (None, model.sha256):
         warnings.warn(f"{gains} was designed on another model file (SHA-256 "
-                      f"{str(prov['model_sha256'])[:12]}…)", stacklevel=2)
+                      f"{str(prov['model_sha256'])[:12]}…)", CampaignWarning, stacklevel=2)
     paths = [spec.path.resolve()]
     if spec.model is not None:
         paths.append(Path(spec.model).resolve())
@@ -358,6 +364,55 @@ class _WorkerContext:
         self.Kc = continuous_from_discrete(self.Kd, self.spec.discretization)
         self.setup_s = time.perf_counter() - t0
         self.used = False
+        self._linear = {}
+
+    def linear(self, plant, k, c):
+        """The linearization at home of ``plant`` with joint stiffness ``k`` and damping
+        ``c``.  The nominal plant's is kept in memory and on disk beside the model cache
+        (:func:`nominal_linearization`), so a worker process pays it once per machine and a
+        sample that perturbs no model data reuses it."""
+        from .linearize import linearize
+
+        if plant is not self.plant:
+            return linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+        key = (k.tobytes(), c.tobytes())
+        if key not in self._linear:
+            self._linear[key] = nominal_linearization(plant, self.key, k, c)
+        return self._linear[key]
+
+
+def nominal_linearization(plant, key: str, k, c):
+    """:func:`aris_ctrl.linearize.linearize` at home (``dist_point`` at the mass centre)
+    of a plant whose :func:`aris_ctrl.cache.model_key` is ``key``, stored as
+    ``$ARIS_CTRL_CACHE/linear/SHA.npz`` (matrices and signal names, written whole) and
+    loaded from there when present."""
+    import control as ct
+
+    from . import __version__
+    from .cache import cache_dir
+    from .linearize import linearize
+
+    k, c = np.asarray(k, float), np.asarray(c, float)
+    h = hashlib.sha256(f"{key}|{__version__}|".encode() + k.tobytes() + c.tobytes())
+    path = cache_dir() / "linear" / f"{h.hexdigest()[:32]}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return ct.ss(z["A"], z["B"], z["C"], z["D"], states=z["states"].tolist(),
+                         inputs=z["inputs"].tolist(), outputs=z["outputs"].tolist(),
+                         name=str(z["name"]))
+    except (OSError, KeyError, ValueError):
+        pass
+    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.npz")
+        np.savez(tmp, A=G.A, B=G.B, C=G.C, D=G.D, states=np.array(G.state_labels),
+                 inputs=np.array(G.input_labels), outputs=np.array(G.output_labels),
+                 name=np.array(G.name))
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache is not an error
+        pass
+    return G
 
 
 _WORKER: dict = {}
@@ -444,12 +499,14 @@ def run_sample(inputs: CampaignInputs, index: int, seed: int) -> dict:
     theta = ctx.uset.sample(1, seed, start=index)[0]
     rec = _empty_record(ctx, index, seed, theta)
     rec["t_worker_setup_s"] = setup
+    stage = ["model"]
     try:
-        _simulate_sample(ctx, rec, theta, sample_seed(seed, index))
+        _simulate_sample(ctx, rec, theta, sample_seed(seed, index), stage)
     except (ArisError, RuntimeError, FloatingPointError, np.linalg.LinAlgError) as exc:
-        rec["status"], rec["error"] = "diverged", _one_line(exc)
+        rec["status"], rec["error"] = "diverged", f"{stage[0]}: {_one_line(exc)}"
     except Exception as exc:  # a failed sample is a record, never a crashed campaign
-        rec["status"], rec["error"] = "error", f"{type(exc).__name__}: {_one_line(exc)}"
+        rec["status"] = "error"
+        rec["error"] = f"{stage[0]}: {type(exc).__name__}: {_one_line(exc)}"
     rec["wall_s"] = time.perf_counter() - t0
     return rec
 
@@ -459,9 +516,9 @@ def _one_line(exc: BaseException) -> str:
     return (lines[-1] if lines else type(exc).__name__)[:500]
 
 
-def _simulate_sample(ctx: _WorkerContext, rec: dict, theta, noise_seed: int) -> None:
+def _simulate_sample(ctx: _WorkerContext, rec: dict, theta, noise_seed: int,
+                     stage: list) -> None:
     from .designfile import design_plant
-    from .linearize import linearize
     from .requirements import check_requirement
     from .uncertainty import perturb
     from .validate import DwellRunner, broadband_run, dwell_amplitude
@@ -471,7 +528,7 @@ def _simulate_sample(ctx: _WorkerContext, rec: dict, theta, noise_seed: int) -> 
     pp = perturb(spec, ctx.model, theta, ctx.uset)
     plant, k, c, compiled = plant_for(pp.model, ctx.plant, ctx.key)
     rec["compiled"] = bool(compiled)
-    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+    G = ctx.linear(plant, k, c)
     dp = design_plant(dataclasses.replace(spec, actuators=pp.actuators), G, pp.model)
     n_accel = 3 * len(dp.sensors.accelerometer_noise)
     Kc, Kd = sample_controllers(ctx.Kc, spec.sample_time, spec.discretization,
@@ -488,14 +545,17 @@ def _simulate_sample(ctx: _WorkerContext, rec: dict, theta, noise_seed: int) -> 
                              else DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods),
                                               k=k, c=c))
         for a, ax in enumerate(AXES):
+            stage[0] = f"{loop} dwell {f:g} Hz {ax}"
             T, run = runners[loop](f, a, dwell_amplitude(f, a, v.amplitude_ft), offset=pp.pose)
             rec[_t_column(f, ax)] = 20.0 * math.log10(abs(T))
             runs.append(run)
+    stage[0] = "broadband run"
     bb = broadband_run(plant, dp, Kd, dataclasses.replace(v, seed=noise_seed), k=k, c=c,
                        compiled=compiled)
     runs.append(bb)
     t2 = time.perf_counter()
     rec["t_integration_s"] = t2 - t1
+    stage[0] = "metrics"
     req = check_requirement(bb.t, bb.flotor_acc)
     band = req.margin_db.min(axis=1)
     ms = [r.margins(spec.rattle_space, spec.force_limit) for r in runs]
@@ -680,7 +740,7 @@ def _client(workers: int | None, scheduler: str | None, timeout: float):
     n = workers or os.cpu_count() or 1
     _pin_blas()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster, f"LocalCluster of {n} worker(s)"
 
 

@@ -54,7 +54,8 @@ __all__ = [
 ]
 
 #: Modules of ``aris_ctrl.cli`` that provide a subcommand, in the order ``--help`` lists them.
-SUBCOMMANDS = ["info", "paper", "linearize", "modes", "pose", "rattle_space", "design"]
+SUBCOMMANDS = ["info", "paper", "linearize", "modes", "pose", "rattle_space", "design",
+               "montecarlo"]
 
 EXIT_OK = 0
 EXIT_FAILED = 1
