@@ -213,7 +213,8 @@ def campaign_inputs(design, gains=None) -> CampaignInputs:
                           gains_suffix=gains.suffix, key=h.hexdigest(),
                           design_sha256=spec.sha256, model_sha256=model.sha256,
                           model_key=model_key(model), gains_sha256=_sha(gbytes),
-                          design_path=str(spec.path), gains_path=str(gains), name=spec.name)
+                          design_path=str(spec.path.resolve()), gains_path=str(gains.resolve()),
+                          name=spec.name)
 
 
 # --------------------------------------------------------------------------- controllers
@@ -341,6 +342,7 @@ class _WorkerContext:
         import warnings
 
         from .cache import load_or_build, model_key
+        from .codegen import compiled_plant
         from .designfile import design_model, load_design
         from .gains import read_gain_file
         from .uncertainty import UncertaintySet
@@ -359,6 +361,7 @@ class _WorkerContext:
             self.model = design_model(self.spec)
         self.key = model_key(self.model)
         self.plant = load_or_build(self.model)
+        compiled_plant(self.plant)  # the sampled loop's C: compiled (or loaded) here, once
         self.uset = UncertaintySet.from_spec(self.spec, self.model)
         self.Kd, _ = read_gain_file(gpath)
         self.Kc = continuous_from_discrete(self.Kd, self.spec.discretization)
