@@ -361,8 +361,10 @@ class _WorkerContext:
             self.model = design_model(self.spec)
         self.key = model_key(self.model)
         self.plant = load_or_build(self.model)
-        compiled_plant(self.plant)  # the sampled loop's C: compiled (or loaded) here, once
         self.uset = UncertaintySet.from_spec(self.spec, self.model)
+        if all(p.low == p.high for p in self.uset.parameters
+               if p.name.startswith(("payload_", "umbilical_"))):
+            compiled_plant(self.plant)  # every sample runs it: its C compiled/loaded once
         self.Kd, _ = read_gain_file(gpath)
         self.Kc = continuous_from_discrete(self.Kd, self.spec.discretization)
         self.setup_s = time.perf_counter() - t0
