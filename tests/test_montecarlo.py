@@ -54,6 +54,8 @@ def _design_text(uncertainty: str) -> str:
 def bundle(tmp_path_factory):
     """A design folder laid out like the repository's (designs/, models/, relative model
     path) with the gain file of a synthesis (no validation)."""
+    from aris_ctrl.cache import load_or_build
+    from aris_ctrl.designfile import design_model, load_design
     from aris_ctrl.gains import run_design
 
     root = tmp_path_factory.mktemp("mc")
@@ -62,7 +64,8 @@ def bundle(tmp_path_factory):
     (root / "designs").mkdir()
     design = root / "designs" / "mc.toml"
     design.write_text(_design_text(FIXED_MODEL))
-    rep = run_design(design, out_dir=root / "designs" / "out", validate=False)
+    plant = load_or_build(design_model(load_design(design)))
+    rep = run_design(design, out_dir=root / "designs" / "out", validate=False, plant=plant)
     return {"root": root, "design": design, "gains": rep.files[0]}
 
 
