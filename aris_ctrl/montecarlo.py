@@ -1054,7 +1054,8 @@ def write_summary(out, plots: bool = True) -> dict:
 
 def plot_campaign(table, manifest: dict, folder) -> list[Path]:
     """Histograms of the key margins, the transmissibility envelope over the samples, and
-    the worst ISS band margin against each uncertain parameter (failures in red)."""
+    the worst ISS band margin against each uncertain parameter that varies (failures in
+    red; a diverged sample, which has no margin, as a dotted red line at its value)."""
     import matplotlib.pyplot as plt
 
     from .report import TARGETS_DB
@@ -1116,6 +1117,7 @@ def plot_campaign(table, manifest: dict, folder) -> list[Path]:
     plt.close(fig)
 
     pnames = [c for c in table.column_names if c.startswith("p_")]
+    pnames = [c for c in pnames if np.ptp(col(c)) > 0] or pnames  # fixed ones: no plot
     y = col("worst_band_margin_db")
     nc = min(4, max(1, len(pnames)))
     nr = max(1, math.ceil(len(pnames) / nc))
