@@ -64,12 +64,14 @@ import json
 import math
 import os
 import shlex
+import shutil
 import socket
 import sys
 import tempfile
 import threading
 import time
 import uuid
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -349,6 +351,7 @@ class _WorkerContext:
 
         t0 = time.perf_counter()
         self.root = Path(tempfile.mkdtemp(prefix="aris-mc-"))
+        weakref.finalize(self, shutil.rmtree, str(self.root), True)
         for rel, data in inputs.files.items():
             p = self.root / rel
             p.parent.mkdir(parents=True, exist_ok=True)
@@ -543,23 +546,26 @@ def _simulate_sample(ctx: _WorkerContext, rec: dict, theta, noise_seed: int,
     runs = []
     loops = dwell_loops(spec)
     runners = {}
-    for f, loop in zip(v.frequencies_hz, loops, strict=True):
-        if loop not in runners:
-            runners[loop] = (DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods),
-                                         k=k, c=c, compiled=compiled) if loop == "sampled"
-                             else DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods),
-                                              k=k, c=c))
-        for a, ax in enumerate(AXES):
-            stage[0] = f"{loop} dwell {f:g} Hz {ax}"
-            T, run = runners[loop](f, a, dwell_amplitude(f, a, v.amplitude_ft), offset=pp.pose)
-            rec[_t_column(f, ax)] = 20.0 * math.log10(abs(T))
-            runs.append(run)
-    stage[0] = "broadband run"
-    bb = broadband_run(plant, dp, Kd, dataclasses.replace(v, seed=noise_seed), k=k, c=c,
-                       compiled=compiled)
-    runs.append(bb)
-    t2 = time.perf_counter()
-    rec["t_integration_s"] = t2 - t1
+    try:  # the integration time is recorded for a diverged sample too
+        for f, loop in zip(v.frequencies_hz, loops, strict=True):
+            if loop not in runners:
+                runners[loop] = (
+                    DwellRunner(plant, dp, Kd, Kc=Kc, periods=max(4.0, v.periods), k=k, c=c,
+                                compiled=compiled) if loop == "sampled"
+                    else DwellRunner(plant, dp, Kc, periods=max(2.0, v.periods), k=k, c=c))
+            for a, ax in enumerate(AXES):
+                stage[0] = f"{loop} dwell {f:g} Hz {ax}"
+                T, run = runners[loop](f, a, dwell_amplitude(f, a, v.amplitude_ft),
+                                       offset=pp.pose)
+                rec[_t_column(f, ax)] = 20.0 * math.log10(abs(T))
+                runs.append(run)
+        stage[0] = "broadband run"
+        bb = broadband_run(plant, dp, Kd, dataclasses.replace(v, seed=noise_seed), k=k, c=c,
+                           compiled=compiled)
+        runs.append(bb)
+    finally:
+        t2 = time.perf_counter()
+        rec["t_integration_s"] = t2 - t1
     stage[0] = "metrics"
     req = check_requirement(bb.t, bb.flotor_acc)
     band = req.margin_db.min(axis=1)

@@ -60,9 +60,10 @@ def campaign(design, gains, workers: int, samples: int, out: Path) -> dict:
                           progress=False)
     wall = time.perf_counter() - t0
     recs = res.records
+    ok = [r for r in recs if r["status"] == "ok"] or recs
 
-    def mean(k):
-        return statistics.fmean(r[k] for r in recs)
+    def mean(k):  # per-sample costs: over the samples that ran through
+        return statistics.fmean(r[k] for r in ok)
     return {"workers": workers, "samples": len(recs), "failed": len(res.failed),
             "wall_s": wall, "per_minute": 60.0 * len(recs) / wall,
             "setup_s": sum(r["t_worker_setup_s"] for r in recs) / max(workers, 1),
@@ -94,16 +95,19 @@ def main():
              f"{', '.join(f'{f:g}' for f in a.frequencies)} Hz, model {a.model} "
              f"({time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, load average "
              f"{load[0]:.1f} at the end)", "",
+             "Per-sample costs are means over the samples that ran through (a diverged sample "
+             "stops early); integration includes the dwells.", "",
              "| workers | samples | failed | campaign wall, s | samples/min | efficiency | "
              "worker set-up, s | model, s | integration, s | metrics, s | sample wall, s | "
-             "compiled plant |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "integration per broadband s | compiled plant |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         eff = r["per_minute"] / (r["workers"] * base)
         lines.append(f"| {r['workers']} | {r['samples']} | {r['failed']} | {r['wall_s']:.1f} | "
                      f"{r['per_minute']:.2f} | {eff:.2f} | {r['setup_s']:.2f} | "
                      f"{r['model_s']:.2f} | {r['integration_s']:.1f} | "
-                     f"{r['metrics_s']:.3f} | {r['sample_wall_s']:.1f} | {r['compiled']} |")
+                     f"{r['metrics_s']:.3f} | {r['sample_wall_s']:.1f} | "
+                     f"{r['per_simulated_s']:.2f} | {r['compiled']} |")
     text = "\n".join(lines) + "\n"
     print(text)
     if a.out:
