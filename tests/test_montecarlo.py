@@ -288,7 +288,7 @@ def test_interrupt_then_resume(bundle, serial, tmp_path):
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     assert p.returncode == 143, err
-    assert "interrupted" in err and "--resume" in err
+    assert "interrupted" in err and "--resume" in err and str(out) in err
     kept = {f.name: f.read_bytes() for f in (out / "samples").glob("sample-*.parquet")}
     assert 1 <= len(kept) < N
     assert not list((out / "samples").glob(".*"))  # no half-written file

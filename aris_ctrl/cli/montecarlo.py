@@ -17,6 +17,7 @@ scheduler, OUT holding another campaign), 130 (143) interrupted by SIGINT (SIGTE
 from __future__ import annotations
 
 import argparse
+import shlex
 import signal
 import warnings
 from pathlib import Path
@@ -114,8 +115,11 @@ def run(args) -> int:
     if res.interrupted:
         kept = "" if out is None else (f"; {len(res.ran) + len(res.skipped)} finished "
                                        f"samples are in {out}")
-        error(f"interrupted{kept}; continue with: aris-design montecarlo {args.design} "
-              f"--samples {args.samples} --out {out} --seed {args.seed} --resume")
+        cmd = ["aris-design", "montecarlo", args.design, "--samples", str(args.samples),
+               "--out", str(out), "--seed", str(args.seed), "--resume"]
+        if args.gains:
+            cmd[3:3] = ["--gains", args.gains]
+        error(f"interrupted{kept}; continue with: {shlex.join(cmd)}")
         return 143 if _SIGNALLED["term"] else 130
     if args.only is not None:
         for rec in res.records:
