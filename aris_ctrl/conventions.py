@@ -14,7 +14,7 @@ __all__ = [
     "AXES", "STATE_NAMES", "DIRECT_INPUT_NAMES", "STATOR_INPUT_NAMES", "DISTURBANCE_NAMES",
     "coil_input_names", "plant_input_names", "JOINT_NAMES", "INTERNAL_UNITS",
     "TRANSMISSION_LIMIT", "DIST_POINT", "MICRO_G", "PASS_THROUGH_HZ", "PASS_THROUGH_DB",
-    "renamed_keywords",
+    "TARGETS_DB", "renamed_keywords",
 ]
 
 #: The flotor's six pose axes: translations along H (ft), then body-fixed 1-2-3 angles (rad).
@@ -74,6 +74,9 @@ MICRO_G = 32.174e-6
 #: requirement, |T| must be within ``PASS_THROUGH_DB`` (dB) of 0 dB.
 PASS_THROUGH_HZ = 0.001
 PASS_THROUGH_DB = 1.0
+
+#: Isolation targets: transmissibility ≤ this many dB at these frequencies (Hz), every axis.
+TARGETS_DB = {0.1: -20.0, 10.0: -60.0}
 
 
 def renamed_keywords(**old_to_new):

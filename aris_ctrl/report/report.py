@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..conventions import PASS_THROUGH_DB
+from ..conventions import PASS_THROUGH_DB, TARGETS_DB
 from ..errors import ArisError
 from ..files import atomic_dir
 
@@ -35,9 +35,6 @@ def _nonlinear(merits: dict, loop: str = "continuous"):
     return None if v is None else [[np.nan if x is None else x for x in row] for row in v]
 
 
-#: Isolation targets (the g-LIMIT requirement): transmissibility ≤ this many dB at these
-#: frequencies (Hz), every axis.
-TARGETS_DB = {0.1: -20.0, 10.0: -60.0}
 
 
 def isolation_targets(merits: dict) -> list[dict]:
