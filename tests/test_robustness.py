@@ -169,8 +169,12 @@ def test_requirements_verdicts(hinf_loop, nominal_plant):
     T = 20 * np.log10(L["dp"].transmissibility(L["Kd"], [0.1])[0])
     np.testing.assert_allclose(nom["detail"]["transmissibility_db"]["0.1"], T, atol=1e-6)
     rows = {r["key"]: r for r in R.check_requirements(None, S)}
+    # transmissibility is judged over the stable members (an unstable one fails set_stable)
+    stable = [r for r in S.records if r["detail"]["sampled"]["stable"]
+              and r["detail"]["continuous"]["stable"]]
+    assert rows["set_stable"]["passed"] == (len(stable) == len(S.records))
     assert rows["set_t0.1_db"]["value"] == max(
-        max(r["detail"]["transmissibility_db"]["0.1"]) for r in S.records)
+        max(r["detail"]["transmissibility_db"]["0.1"]) for r in (stable or S.records))
     assert rows["set_t0.1_db"]["passed"] == (rows["set_t0.1_db"]["value"] <= -20)
     assert rows["nominal_min_damping"]["passed"] == (nom["min_damping_sampled"] >= 0.2)
     assert S.envelope_db["max"].shape == (120, 6)
