@@ -6,8 +6,8 @@ measurements (accelerometer heads ft/s², F axes; coil gaps ft) and ``u`` the co
 commands (A), its sample time, the signal names, and the provenance: the model and design
 files' SHA-256, the toolbox's and libraries' versions, the method, γ (claimed and achieved;
 ``gamma_optimal``: the optimum the method found — sb10ad's bisection bound, the LMI's γ* —
-or null for the H2 family) and the stability margins.  The three files are written whole (temporary file, then rename)
-and never overwrite existing ones unless ``force=True``.
+or null for the H2 family) and the stability margins.  The three files are written whole
+(temporary file, then rename) and never overwrite existing ones unless ``force=True``.
 """
 
 from __future__ import annotations

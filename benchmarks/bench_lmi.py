@@ -1,0 +1,81 @@
+"""H∞ by Riccati and by LMI on the ARIS design plants: γ claimed, norm achieved, time.
+
+Plants: the 18-state compact plant of ``tests/test_synthesis.py`` (constant performance
+weight) and ``designs/hinf_default.toml``'s 54-state plant (built as
+:func:`aris_ctrl.gains.run_design` does).  ``--full`` also attempts the projection LMI on the
+54-state plant (``--time-limit`` seconds per solve; on a 2-core machine it does not finish:
+see the closing note of issue 14).  Prints a Markdown table.
+
+Run: ``python benchmarks/bench_lmi.py [--full] [--time-limit 600]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def plants():
+    import numpy as np
+
+    from aris_ctrl.design_plant import ActuatorData, SensorData, Weights, build_design_plant
+    from aris_ctrl.designfile import design_model, design_plant, designs_dir, load_design
+    from aris_ctrl.linearize import linearize
+    from aris_ctrl.params import load_model
+    from aris_ctrl.plant import build_plant
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = load_model()
+        G = linearize(build_plant(m), stiffness=0.001, dist_point=(0.0, 0.0, 0.0))
+        compact = build_design_plant(G, m, ActuatorData(), SensorData(gap_noise=1e-4),
+                                     weights=Weights(accel_order=0, accel_hf_gain=3.0,
+                                                     effort=0.1))
+        spec = load_design(designs_dir() / "hinf_default.toml")
+        model = design_model(spec)
+        k = np.concatenate([lk.stiffness for lk in model.linkages])
+        c = np.concatenate([lk.damping for lk in model.linkages])
+        Gf = linearize(build_plant(model), stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
+        full = design_plant(spec, Gf, model)
+    return {"compact (18)": compact, "hinf_default (54)": full}
+
+
+def main(argv=None):
+    from aris_ctrl import synthesis as syn
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--full", action="store_true", help="LMI on the 54-state plant too")
+    ap.add_argument("--time-limit", type=float, default=600.0)
+    args = ap.parse_args(argv)
+    rows = []
+    for name, dp in plants().items():
+        runs = [("Riccati sb10ad (γ_opt)", syn.hinf, {}),
+                ("Riccati sb10ad, 1.2 γ_opt", syn.hinf, {"suboptimality": 1.2})]
+        if name.startswith("compact") or args.full:
+            runs += [("projection LMI (verified)", syn.hinf_lmi,
+                      {"time_limit": args.time_limit}),
+                     ("change-of-variables LMI, D_K = 0", syn.hinf_lmi,
+                      {"strictly_proper": True, "time_limit": args.time_limit})]
+        for label, fn, opts in runs:
+            t = time.perf_counter()
+            try:
+                r = fn(dp, **opts)
+                rows.append((label, name, f"{r.gamma:.5g}",
+                             f"{r.solver.get('gamma_optimal', float('nan')):.5g}",
+                             f"{r.hinf:.5g}", f"{time.perf_counter() - t:.1f} s"))
+            except Exception as exc:  # noqa: BLE001 - a benchmark reports every failure
+                rows.append((label, name, "—", "—", f"failed: {str(exc)[:60]}",
+                             f"{time.perf_counter() - t:.1f} s"))
+            print(" | ".join(rows[-1]), flush=True)
+    print("\n| method | plant (states) | γ claimed | γ optimal (method's) | ‖T_zw‖∞ achieved "
+          "| time |\n|---|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+
+
+if __name__ == "__main__":
+    main()
