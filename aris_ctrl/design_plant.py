@@ -319,9 +319,18 @@ class DesignPlant:
 
     # ------------------------------------------------------------------ units
     def to_physical(self, K: ct.StateSpace, name: str = "controller") -> ct.StateSpace:
-        """The controller in physical units: measurements (ft/s², ft) → commands (A)."""
+        """The controller in physical units: measurements (ft/s², ft) → commands (A).
+
+        Its states are scaled by one power of two that evens the largest entries of ``B``
+        and ``C`` (the transfer function is unchanged): the measurement scaling makes ``B``
+        large (1.6e5 against ``C`` ≈ 3 for the scaled-plant H∞ controller), and the
+        nonlinear simulation at rest then drifts in proportion (5e-12 instead of 1e-14)."""
         Dy, Du = self.S_y, self.S_u
-        return ct.ss(K.A, K.B @ Dy, Du @ K.C, Du @ K.D @ Dy,
+        B, C = K.B @ Dy, Du @ K.C
+        if K.nstates and np.abs(B).max() > 0 and np.abs(C).max() > 0:
+            f = 2.0 ** round(0.5 * math.log2(np.abs(B).max() / np.abs(C).max()))
+            B, C = B / f, C * f
+        return ct.ss(K.A, B, C, Du @ K.D @ Dy,
                      inputs=list(self.measurement_names), outputs=list(self.command_names),
                      name=name, dt=K.dt)
 

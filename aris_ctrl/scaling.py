@@ -93,15 +93,16 @@ class ScaledPlant:
     modal: np.ndarray | None = None
 
     def controller(self, Ks: ct.StateSpace) -> ct.StateSpace:
-        """The controller for the original plant, ``K(s) = S_u K_s(s/ω₀) S_y``."""
+        """The controller for the original plant, ``K(s) = S_u K_s(s/ω₀) S_y``, its
+        realisation balanced (:func:`balanced`)."""
         w0 = self.omega0
         Dk = self.su[:, None] * np.asarray(Ks.D) * self.sy[None, :]
         if Ks.nstates == 0:
             return ct.ss(np.zeros((0, 0)), np.zeros((0, len(self.sy))),
                          np.zeros((len(self.su), 0)), Dk)
         r = math.sqrt(w0)
-        return ct.ss(np.asarray(Ks.A) * w0, np.asarray(Ks.B) * (r * self.sy[None, :]),
-                     (r * self.su[:, None]) * np.asarray(Ks.C), Dk)
+        return balanced(ct.ss(np.asarray(Ks.A) * w0, np.asarray(Ks.B) * (r * self.sy[None, :]),
+                              (r * self.su[:, None]) * np.asarray(Ks.C), Dk))
 
     def state_gain(self, Fs: np.ndarray) -> np.ndarray:
         """The state-feedback gain on the original states: ``u_s = F_s x_s`` is
