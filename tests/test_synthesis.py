@@ -20,6 +20,7 @@ from aris_ctrl.design_plant import (
 from aris_ctrl.designfile import design_plant, designs_dir, load_design
 from aris_ctrl.errors import SynthesisError
 from aris_ctrl.lmi import design_plant_from_ss
+from aris_ctrl.scaling import balanced
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +89,9 @@ def test_riccati_hinf_reports_achieved_norm(hinf_plant):
     CL = hinf_plant.P.lft(r.controller)
     assert r.hinf == pytest.approx(syn.hinf_norm(CL), rel=1e-9)
     w = np.logspace(-4, 4, 1500)
-    H = CL.frequency_response(w).frdata
+    # evaluated on the balanced realisation: at jω the raw 108-state closed loop loses
+    # 1e-5 relative (its sweep peak came out 1.4e-5 above ab13dd's norm)
+    H = balanced(CL).frequency_response(w).frdata
     sweep = max(np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w)))
     assert sweep <= r.hinf * (1 + 1e-6) and sweep >= r.hinf * 0.99
     assert r.hinf >= r.solver["gamma_optimal"] * 0.999
@@ -146,6 +149,7 @@ import json, sys
 import numpy as np, control as ct
 from aris_ctrl import synthesis as syn
 from aris_ctrl.lmi import design_plant_from_ss
+from aris_ctrl.scaling import balanced
 d = np.load(sys.argv[1])
 P = ct.ss(d["A"], d["B"], d["C"], d["D"])
 ny, nu = int(d["nmeas"]), int(d["ncon"])
