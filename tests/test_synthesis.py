@@ -19,6 +19,7 @@ from aris_ctrl.design.plant import (
     build_design_plant,
     load_design_plant,
 )
+from aris_ctrl.design.scaling import balanced
 from aris_ctrl.design.spec import design_plant, designs_dir, load_design
 from aris_ctrl.errors import SynthesisError
 
@@ -89,7 +90,9 @@ def test_riccati_hinf_reports_achieved_norm(hinf_plant):
     CL = hinf_plant.P.lft(r.controller)
     assert r.hinf == pytest.approx(hinf_norm(CL), rel=1e-9)
     w = np.logspace(-4, 4, 1500)
-    H = CL.frequency_response(w).frdata
+    # evaluated on the balanced realisation: at jω the raw 108-state closed loop loses
+    # 1e-5 relative (its sweep peak came out 1.4e-5 above ab13dd's norm)
+    H = balanced(CL).frequency_response(w).frdata
     sweep = max(np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(w)))
     assert sweep <= r.hinf * (1 + 1e-6) and sweep >= r.hinf * 0.99
     assert r.hinf >= r.solver["gamma_optimal"] * 0.999
