@@ -266,6 +266,9 @@ def find_equilibrium(plant: ArisPlant, w0=None, x_guess=None, *, stiffness=None,
         if err <= tol:
             check_configuration(plant, x)
             return x
+        if not np.all(np.isfinite(g)):  # the equations break down: beyond a linkage's reach?
+            check_configuration(plant, x)
+            break
         Jp = A[6:12, 0:6]
         try:
             dx = np.linalg.solve(Jp, -g)

@@ -39,6 +39,12 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
                   time and stator acceleration, relative to the design file),
                   ``spectrum_factor`` (ISS-like level / requirement), ``output_rate_hz``.
+``[uncertainty]`` ranges of the uncertain parameters (``payload_mass``, ``payload_inertia``,
+                  ``umbilical_stiffness``, ``umbilical_damping``, ``coil_force_constant``,
+                  ``coil_bandwidth``, ``accelerometer_scale``: × nominal; ``delay_samples``:
+                  sample periods; ``pose_translation`` ft, ``pose_rotation`` rad) and the
+                  robust analysis's ``samples``, ``seed``, ``sequence``, ``vertices`` — units
+                  and defaults in :mod:`aris_ctrl.uncertainty`.
 """
 
 from __future__ import annotations
@@ -52,6 +58,8 @@ from ..errors import DesignFileError
 from ..files import TomlReader
 from .methods import DESIGN_OPTIONS, METHOD_NAMES, REGISTRY, SYNTHESIS_KEYS
 from .plant import ActuatorData, DisturbanceData, SensorData, Weights
+from .uncertainty import TABLE_KEYS as UNCERTAINTY_KEYS
+from .uncertainty import UncertaintySpec, parse_table
 
 __all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
            "design_plant"]
@@ -99,10 +107,15 @@ class DesignSpec:
     force_limit: float
     synthesis: dict = field(default_factory=dict)
     validation: ValidationSpec = field(default_factory=ValidationSpec)
+    uncertainty: UncertaintySpec = field(default_factory=UncertaintySpec)
 
     @property
     def sample_time(self) -> float:
         return 1.0 / self.sample_rate_hz
+
+    def design_model(self):
+        """The model this design is made for (:func:`design_model`)."""
+        return design_model(self)
 
 
 def designs_dir() -> Path:
@@ -315,7 +328,7 @@ def load_design(path) -> DesignSpec:
     raw, rd.doc = rd.read()
     doc = rd.doc
     top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
-           "validation"}
+           "validation", "uncertainty"}
     for k in doc:
         if k not in top:
             rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
@@ -333,6 +346,8 @@ def load_design(path) -> DesignSpec:
 
     val = _validation(rd, path)
 
+    uncertainty = parse_table(rd, rd.section("uncertainty", UNCERTAINTY_KEYS))
+
     return DesignSpec(
         path=path, sha256=hashlib.sha256(raw).hexdigest(),
         name=rd.string(d, "design", "name", path.stem),
@@ -343,7 +358,7 @@ def load_design(path) -> DesignSpec:
                                  choices=("tustin", "zoh")),
         compare=tuple(compare), actuators=act, sensors=sens, disturbance=dist,
         weights=weights, rattle_space=rattle, force_limit=flim, synthesis=synthesis,
-        validation=val)
+        validation=val, uncertainty=uncertainty)
 
 
 def design_model(spec: DesignSpec):

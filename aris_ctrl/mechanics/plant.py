@@ -56,6 +56,7 @@ import numpy as np
 from ..conventions import DIST_POINT, plant_input_names
 from ..model.data import Model
 from . import kane
+from .chains import ChainKinematics, FlotorLoads, chain_axes, flotor_twist_equations, ldl_solve
 from .linkage import (
     CHAIN,
     chain_inverse,
@@ -70,9 +71,16 @@ __all__ = [
     "TruthModel",
     "build_plant",
     "build_truth",
+    "FORMULATIONS",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
 ]
+
+#: How :func:`build_plant` forms the reduced equations: ``"chains"`` (the default) chain by
+#: chain in flotor-twist coordinates (:mod:`aris_ctrl.mechanics.chains`), ``"expanded"``
+#: Kane's M and f of the whole system as one graph (:mod:`aris_ctrl.mechanics.kane`).  The
+#: same equations; ``"expanded"`` is kept for comparison.
+FORMULATIONS = ("chains", "expanded")
 
 #: Names of the :attr:`ArisPlant.outputs` Function's results, in order.
 OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "kinetic",
@@ -291,19 +299,33 @@ def _flotor(ks: kane.KaneSystem, model: Model, fk, u, R_H, p0, direct, kq, cq, q
 
 
 def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb,
-                     a_s, al_s):
+                     a_s, al_s, formulation: str = "chains"):
     """The Functions of the 12-state: ``rhs`` (closed-form inverse kinematics → Kane's
-    reduced equations), ``inverse``, ``outputs`` and ``kinetic_energy``."""
+    reduced equations, by ``formulation``), ``inverse``, ``outputs`` and
+    ``kinetic_energy``."""
     links, n_act = model.linkages, model.n_actuators
     u_s = u[0:6]
     # simulation state → angles (closed-form inverse kinematics) → dynamics
     x = ca.SX.sym("x", 12)
     p_x, R_x, kin = pose_kinematics(x, R_H, p0)
-    inv = [chain_inverse(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
+    if formulation == "expanded":
+        inv = [chain_inverse(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
+    else:  # the same inverse kinematics, with the frames the chains' equations need
+        inv = [_inverse_chain(lk, p_x, R_x, home_branch(lk, p0, R_H)) for lk in links]
+        kin_x, inv = [v[0] for v in inv], [v[1:] for v in inv]
     q_x = ca.vertcat(*[v[0] for v in inv])
     reach, transmission, length = (ca.vertcat(*[v[j] for v in inv]) for j in (1, 2, 3))
-    M_x, f_x = dynamics(q_x, x[6:12], *params)
-    ud = ca.solve(M_x, f_x)
+    if formulation == "expanded":
+        M_x, f_x = dynamics(q_x, x[6:12], *params)
+        ud = ca.solve(M_x, f_x)
+        T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
+    else:
+        RHx = ca.SX(R_H)
+        nu_x = ca.vertcat(ca.mtimes(RHx, x[6:9]), ca.mtimes(R_x, x[9:12]))
+        M_nu, f_nu = _twist_equations(model, kin_x, p_x, R_x, nu_x, params, R_H, p0)
+        nud = ldl_solve(M_nu, f_nu)  # ν̇ = [a_Fo; α_F], S axes
+        ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
+        T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
     rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
                       ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
     inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
@@ -321,7 +343,6 @@ def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, 
     accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
     kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
     kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
-    T_x = 0.5 * ca.dot(x[6:12], ca.mtimes(M_x, x[6:12]))  # = Σ bodies ½ m v² + ½ ω·Iω
     V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
     outputs = ca.Function(
         "aris_outputs", [x] + params,
@@ -331,8 +352,18 @@ def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, 
     return rhs, inverse, outputs, kinetic_fun
 
 
-def build_plant(model: Model) -> ArisPlant:
+def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     """Build the nonlinear ARIS model for ``model`` (any number of linkages ≥ 1).
+
+    ``formulation`` (:data:`FORMULATIONS`) says how ``rhs``, ``outputs`` and ``dynamics``
+    evaluate the reduced equations: ``"chains"`` chain by chain
+    (:func:`aris_ctrl.mechanics.chains.flotor_twist_equations`: two 3 × 3 solves per linkage,
+    the mass matrix from the chain blocks; ~3.6× fewer instructions), ``"expanded"`` as the one
+    symbolic graph of :meth:`aris_ctrl.mechanics.kane.KaneSystem.equations`.  They agree to
+    round-off (on the constraint manifold: ``dynamics`` of the chains formulation takes the
+    flotor's pose through linkage 1 and every linkage's own joints, so at angles that do not
+    close the chains the two differ).  ``constraint_matrix``, ``joint_rates`` and
+    ``kinetic_energy`` come from the Kane engine in both.
 
     The 6n angles are the generalized coordinates; the speeds are the flotor twist u_s (6)
     and the joint rates of linkages 2…n (the 6n − 6 dependent speeds).  Linkage 1's joint
@@ -341,6 +372,8 @@ def build_plant(model: Model) -> ArisPlant:
     J_i q̇_i − u_s = 0 (the reference's eq. 66–71: every chain gives the flotor the same
     velocity and angular velocity), so A_rs is the stack of J_i⁻¹ — solved block by block.
     """
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
     n_act = model.n_actuators
     links = model.linkages
     p0, R_H = model.home_pose()
@@ -363,19 +396,131 @@ def build_plant(model: Model) -> ArisPlant:
     V_umb = _flotor(ks, model, fk, u, R_H, p0, (f_d, t_d, r_d, d_frame), kq, cq, q)
     eq = ks.equations()
     params = [w_in, kq, cq, r_d, d_frame]
-    dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
-                           ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    if formulation == "expanded":
+        dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
+                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+    else:
+        T = ca.diagcat(ca.SX(R_H), fk[0]["R_F"])
+        kin = [_forward_chain(lk, fk[i], q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
+        M_nu, f_nu = _twist_equations(model, kin, fk[0]["Fo"], fk[0]["R_F"],
+                                      ca.mtimes(T, u_s), params, R_H, p0)
+        dynamics = ca.Function("aris_dynamics", [q, u_s] + params,
+                               [ca.mtimes([T.T, M_nu, T]), ca.mtimes(T.T, f_nu)],
+                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
     A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
     rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
     rhs, inverse, outputs, kinetic_fun = _state_functions(
-        model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb, a_s, al_s)
+        model, ks, eq, fk, q, u, dynamics, params, p0, R_H, kq, V_umb, a_s, al_s,
+        formulation)
     return ArisPlant(model=model, n_act=n_act, rhs=rhs, inverse=inverse, outputs=outputs,
                      dynamics=dynamics, constraint_matrix=A_fun, joint_rates=rates,
                      kinetic_energy=kinetic_fun, kane=eq,
                      home_position=p0, R_S_H=R_H,
                      info={"n_bodies": len(ks.bodies), "n_q": 6 * n_act, "n_u": 6 * n_act,
-                           "n_constraints": 6 * (n_act - 1)})
+                           "n_constraints": 6 * (n_act - 1), "formulation": formulation})
+
+
+def _chain_mass_data(lk) -> dict:
+    """The mass data :class:`~aris_ctrl.mechanics.chains.ChainKinematics` takes."""
+    c = np.asarray(lk.pushrod_com, float)
+    I_O = lk.pushrod.inertia + lk.pushrod.mass * (c @ c * np.eye(3) - np.outer(c, c))
+    return dict(pushrod_mass=lk.pushrod.mass, arm_mass=lk.arm.mass, pushrod_inertia_O=I_O,
+                arm_inertia=lk.arm.inertia, coil_direction=lk.coil_direction)
+
+
+def _forward_chain(lk, f: dict, qi) -> ChainKinematics:
+    """One linkage's :class:`~aris_ctrl.mechanics.chains.ChainKinematics` from its forward
+    kinematics ``f`` (:func:`~aris_ctrl.mechanics.linkage.chain_kinematics`) at angles ``qi``."""
+    R = {k: f["R_" + k] for k in ("S", "R", "Q", "P", "T", "A")}
+    t = ca.vertcat(0.0, -ca.sin(qi[1]), ca.cos(qi[1]))  # A3 = T3 = P rot1(Q2) e3, P axes
+    return ChainKinematics(axes=chain_axes(R, CHAIN), O=f["O"], A2=f["A2"], F1=f["F1"],
+                           Po=f["Po"], Ao=f["Ao"], A3=f["A3"], R_P=f["R_P"], R_A=f["R_A"],
+                           q=qi, upper_axes_P=(-t, ca.SX(np.array([[1.0], [0], [0]])), t),
+                           **_chain_mass_data(lk))
+
+
+def _inverse_chain(lk, p_Fo, R_F, branch: float):
+    """:func:`~aris_ctrl.mechanics.linkage.chain_inverse` without trigonometry of the angles
+    it finds: the frames follow algebraically from the same quantities (cos and sin of Q1
+    from the circle's ``a cos Q1 + b sin Q1 = c``, of Q2 and Q3 from the upper stinger's
+    position, of Q4 from the pushrod frame), so the right-hand side needs no second
+    forward-kinematics pass.
+
+    Returns
+    -------
+    ChainKinematics, and ``q``, ``reach``, ``transmission``, ``length`` as
+    :func:`chain_inverse` (equal to round-off).
+    """
+    RFi = ca.mtimes(R_F, ca.SX(lk.flotor_dcm))
+    O = ca.SX(lk.lower_stinger.reshape(3, 1))
+    F1 = p_Fo - ca.mtimes(RFi, ca.SX(lk.flotor_com.reshape(3, 1)))
+    w = ca.mtimes(RFi.T, F1 - O)
+    c1, c2, c3 = (float(v) for v in lk.cross_flexure)
+    Lp = lk.pushrod_length
+    a = w[0] * c1 + w[1] * c2
+    b = w[1] * c1 - w[0] * c2
+    rhs = 0.5 * (ca.dot(w, w) + c1 * c1 + c2 * c2 + c3 * c3 - Lp * Lp) - w[2] * c3
+    rho_inv = 1.0 / ca.sqrt(a * a + b * b)
+    reach = rhs * rho_inv
+    r = ca.fmin(1.0, ca.fmax(-1.0, reach))
+    s = branch * ca.sqrt(1.0 - r * r)  # sin of branch · acos(r)
+    cq1, sq1 = (a * r - b * s) * rho_inv, (b * r + a * s) * rho_inv  # Q1 = atan2(b, a) ± acos r
+    A0 = cq1 * RFi[:, 0] + sq1 * RFi[:, 1]
+    A1 = cq1 * RFi[:, 1] - sq1 * RFi[:, 0]
+    A2c = RFi[:, 2]
+    R_A = ca.horzcat(A0, A1, A2c)
+    A2 = F1 - ca.mtimes(R_A, ca.SX(lk.cross_flexure.reshape(3, 1)))
+    d = ca.mtimes(R_A.T, A2 - O)  # = (Lp cQ2 sQ3, Lp cQ2 cQ3, −Lp sQ2)
+    rd = ca.sqrt(d[0] * d[0] + d[1] * d[1])
+    rd_inv = 1.0 / rd
+    nd_inv = 1.0 / ca.sqrt(rd * rd + d[2] * d[2])
+    cq3, sq3, cq2, sq2 = d[1] * rd_inv, d[0] * rd_inv, rd * nd_inv, -d[2] * nd_inv
+    T0 = cq3 * A0 - sq3 * A1  # R_T = R_A rot3(−Q3), R_P = R_T rot1(−Q2)
+    T1 = sq3 * A0 + cq3 * A1
+    R_P = ca.horzcat(T0, cq2 * T1 - sq2 * A2c, sq2 * T1 + cq2 * A2c)
+    R_S = lk.R_S_Si
+    M = ca.mtimes(ca.SX(R_S.T), R_P)  # = rot3(Q4) rot2(Q5) rot1(Q6)
+    c5 = ca.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2)
+    q = ca.vertcat(ca.atan2(b * r + a * s, a * r - b * s), ca.atan2(-d[2], rd),
+                   ca.atan2(d[0], d[1]), ca.atan2(M[1, 0], M[0, 0]), ca.atan2(-M[2, 0], c5),
+                   ca.atan2(M[2, 1], M[2, 2]))
+    # joint axes (chain_axes' order): −A3; P1 (= T1 of the Q2 joint); T3 = A3; S3; R2; Q1 = P1
+    a4 = ca.mtimes(ca.SX(R_S), ca.vertcat(-M[1, 0], M[0, 0], 0.0) * (1.0 / c5))
+    axes = (-A2c, T0, A2c, ca.SX(R_S[:, 2].reshape(3, 1)), a4, T0)
+
+    def at(R, base, v):
+        return base + ca.mtimes(R, ca.SX(np.asarray(v, float).reshape(3, 1)))
+    t = ca.vertcat(0.0, -sq2, cq2)  # A3 = T3 in P's axes
+    kin = ChainKinematics(axes=axes, O=O, A2=A2, F1=F1, Po=at(R_P, O, lk.pushrod_com),
+                          Ao=at(R_A, A2, lk.arm_com), A3=at(R_A, A2, lk.coil_point), R_P=R_P,
+                          R_A=R_A, q=q, upper_axes_P=(-t, ca.SX(np.array([[1.0], [0], [0]])), t),
+                          **_chain_mass_data(lk))
+    return kin, q, reach, d[1] * nd_inv, ca.norm_2(w)
+
+
+def _twist_equations(model: Model, kin, Fo, R_F, nu, params, R_H, p0):
+    """``(M_ν, f_ν)``: the reduced equations in flotor-twist coordinates
+    (:func:`~aris_ctrl.mechanics.chains.flotor_twist_equations`) for the linkages'
+    kinematics ``kin`` and the flotor at pose (``Fo``, ``R_F``) with twist ``nu`` (S axes)."""
+    n_act = model.n_actuators
+    w_in, kq, cq, r_d, d_frame = params
+    RH = ca.SX(R_H)
+    f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
+    a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
+    F_d = (1 - d_frame) * ca.mtimes(R_F, f_d) + d_frame * ca.mtimes(RH, f_d)
+    T_d = (1 - d_frame) * ca.mtimes(R_F, t_d) + d_frame * ca.mtimes(RH, t_d)
+    points = []
+    for umb in model.umbilicals:
+        r = ca.mtimes(R_F, ca.SX(umb.flotor_point.reshape(3, 1)))
+        delta = Fo + r - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
+        points.append((r, delta, umb.stiffness, umb.damping))
+    flotor = FlotorLoads(
+        mass=model.flotor.mass, inertia=model.flotor.inertia, force=F_d,
+        moment=ca.cross(ca.mtimes(R_F, r_d), F_d) + T_d, points=tuple(points))
+    M_nu, f_nu, _ = flotor_twist_equations(
+        kin, flotor, Fo, R_F, nu, f_act, kq, cq, ca.mtimes(RH, a_s), ca.mtimes(RH, al_s))
+    return M_nu, f_nu
 
 
 def _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H):
