@@ -42,7 +42,7 @@ stabilises: the Intel/AMD difference of issue 14.  Here:
    makes Φ positive definite (no second LMI).
 4. The controller is **verified** on the plant it was designed for (closed-loop poles, the
    H∞ norm by slycot ab13dd, at most ``(1 + tol) γ₁``).  On failure δ is doubled (at most
-   ``retries`` times, from 1 %: 2 %, 4 %, 8 %, 16 %), and only then is
+   ``retries`` times, from 0.25 %: 0.5 %, 1 %, … 16 %), and only then is
    :class:`~aris_ctrl.errors.SynthesisError` raised.
 
 References
@@ -328,8 +328,8 @@ def closed_loop_hinf(P: ct.StateSpace, K: ct.StateSpace, nmeas: int, ncon: int):
     return mr, float(ct.system_norm(balanced(CL), p="inf", tol=1e-8, print_warning=False))
 
 
-def hinf_projection(P: ct.StateSpace, nmeas: int, ncon: int, *, delta: float = 1e-2,
-                    retries: int = 4, tol: float = 1e-3, bound: float = 1e4,
+def hinf_projection(P: ct.StateSpace, nmeas: int, ncon: int, *, delta: float = 2.5e-3,
+                    retries: int = 6, tol: float = 1e-3, bound: float = 1e4,
                     time_limit: float = 600.0, scaled: ScaledPlant | None = None,
                     penalty: float = 1e-7):
     """H∞ output feedback by the projection LMIs, verified (module notes, steps 1–4).

@@ -424,7 +424,7 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
     By default (``strictly_proper=False``) the projection form of Gahinet & Apkarian with a
     verified, rounding-independent reconstruction (:func:`aris_ctrl.lmi.hinf_projection`:
     γ* first, then a centred solution at ``(1 + δ)γ*``, the controller from the closed-loop
-    LMI's explicit solution, checked on the plant, δ raised 1 % → 2 % → … → 16 % on
+    LMI's explicit solution, checked on the plant, δ raised 0.25 % → 0.5 % → … → 16 % on
     failure); ``gamma`` is the γ the controller was built for, ``solver["gamma_star"]``
     (also ``"gamma_optimal"``) the LMI optimum.  ``coupling_margin``, ``exact_gamma`` and
     ``eps`` apply to the change-of-variables route only.
