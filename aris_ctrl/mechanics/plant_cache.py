@@ -4,14 +4,17 @@ A cache entry is keyed by everything the derivation depends on — the resolved 
 (geometry, masses, umbilicals; *not* the joint stiffness or damping, which are run-time
 parameters of every Function), the toolbox version and the CasADi version — and holds one
 serialized file per Function (:mod:`aris_ctrl.numerics.cache`).  A bad entry is detected,
-removed and rebuilt, never used.
+removed and rebuilt, never used.  Processes building the same entry at the same moment
+take turns (:func:`aris_ctrl.numerics.secure.entry_lock`): the first builds and stores it,
+the others load it.  A cache folder or entry other users could write is refused with a
+:class:`~aris_ctrl.numerics.secure.CacheSecurityWarning` and the plant is built and stored
+in a private folder instead (:mod:`aris_ctrl.numerics.secure`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from pathlib import Path
 
 import casadi as ca
@@ -19,7 +22,8 @@ import numpy as np
 
 from .. import __version__
 from ..model.data import Model
-from ..numerics.cache import cache_dir, load_functions, store_functions
+from ..numerics.cache import cache_dir, entry_refusal, load_functions, store_functions
+from ..numerics.secure import entry_lock, refuse, trusted_root
 from .plant import ArisPlant, build_plant
 
 __all__ = ["cache_dir", "model_key", "load_or_build", "FUNCTIONS"]
@@ -71,20 +75,30 @@ def load_or_build(model: Model, directory=None, *, use_cache: bool = True) -> Ar
     if not use_cache:
         return build_plant(model)
     key = model_key(model)
-    entry = Path(directory or cache_dir()) / key[:32]
+    root = trusted_root(directory or cache_dir())
+    entry = root / key[:32]
+    reason = entry_refusal(entry) if entry.exists() else None
+    if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
+        root = refuse(reason, f"the cache entry {entry}")
+        entry = root / key[:32]
     status = "miss"
     if entry.exists():
         plant = _load(entry, model)
         if plant is not None:
             plant.info["cache_status"] = "hit"
             return plant
-        status = "rebuilt"
-        shutil.rmtree(entry, ignore_errors=True)
-    plant = build_plant(model)
-    try:
-        _store(entry, plant, key)
-    except OSError:  # a read-only cache is not an error: the plant is built either way
-        status = "not stored"
+    with entry_lock(root / f".{key[:32]}.lock"):
+        if entry.exists():  # stored meanwhile by another process, or a bad entry
+            plant = _load(entry, model)
+            if plant is not None:
+                plant.info["cache_status"] = "hit"
+                return plant
+            status = "rebuilt"
+        plant = build_plant(model)
+        try:
+            _store(entry, plant, key)
+        except OSError:  # a read-only cache is not an error: the plant is built either way
+            status = "not stored"
     plant.info["cache_status"] = status
     plant.info["cache"] = str(entry)
     return plant

@@ -5,7 +5,12 @@
   (``-O2 -fPIC -shared``), and ``casadi.external`` loads it.  Libraries are cached on disk
   (:func:`default_cache_dir`, beside the model cache of :mod:`aris_ctrl.numerics.cache`), keyed by
   the SHA-256 of the function's serialization (plus the CasADi version, the compiler and
-  its flags), so a model variant is compiled once per machine.  Without a C
+  its flags), so a model variant is compiled once per machine.  A library is loaded only
+  from an owner-only folder, only when its SHA-256 matches the one its build recorded, and
+  processes compiling the same library at once take turns (one compiles, the others load;
+  :mod:`aris_ctrl.numerics.secure`); one other users could write is refused with a
+  :class:`~aris_ctrl.numerics.secure.CacheSecurityWarning` and rebuilt in a private
+  folder.  Without a C
   compiler — or when compiling fails, or ``ARIS_CTRL_COMPILE=0`` — the interpreted function
   is returned with a warning: results are the same, only slower.
 
@@ -45,6 +50,7 @@ import casadi as ca
 
 from ..files import write_text_atomic
 from .cache import cache_dir
+from .secure import entry_lock, refuse, trusted_root, unsafe_reason
 
 __all__ = [
     "CompileWarning",
@@ -201,12 +207,19 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=N
         return f
     flags = cflags(flags)
     jac = _want_jacobian(f, jacobian)
-    cache = Path(cache_dir or default_cache_dir())
+    cache = trusted_root(cache_dir) if cache_dir else trusted_root(
+        default_cache_dir().parent, default_cache_dir().name)
     name = f.name()
     lib = cache / f"{_c_name(name)}_{_key(f, cc, flags, jac)[:20]}.so"
-    if not lib.exists():
+    reason = _refusal(lib, cache)
+    if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
+        cache = refuse(reason, f"the compiled library {lib}") / "codegen"
+        lib = cache / lib.name
+    if not _verified(lib):
         try:
-            _build(f, lib, cc, flags, jac, verbose)
+            with entry_lock(lib.with_suffix(".lock")):
+                if not _verified(lib):  # not compiled meanwhile by another process
+                    _build(f, lib, cc, flags, jac, verbose)
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
             warnings.warn(f"compiling {name!r} failed ({exc}); using the interpreted "
                           f"function", CompileWarning, stacklevel=2)
@@ -218,6 +231,24 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=N
         warnings.warn(f"loading {lib} failed ({exc}); using the interpreted {name!r}",
                       CompileWarning, stacklevel=2)
         return f
+
+
+def _refusal(lib: Path, cache: Path) -> str | None:
+    """Why ``lib`` or its build record must not be used (other users could write it)."""
+    for p in (lib, lib.with_suffix(".json")):
+        reason = unsafe_reason(p, cache)
+        if reason:
+            return reason
+    return None
+
+
+def _verified(lib: Path) -> bool:
+    """True when ``lib`` exists and its SHA-256 is the one its build recorded."""
+    try:
+        meta = json.loads(lib.with_suffix(".json").read_text())
+        return hashlib.sha256(lib.read_bytes()).hexdigest() == meta.get("sha256")
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
@@ -244,9 +275,10 @@ def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
         meta = {"function": f.name(), "instructions": _n_instructions(f),
                 "with_jacobian": jac, "c_bytes": (Path(tmp) / src).stat().st_size,
                 "compile_s": seconds, "command": cmd[:1] + list(flags),
-                "casadi": ca.__version__}
-        write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
+                "casadi": ca.__version__,
+                "sha256": hashlib.sha256(out.read_bytes()).hexdigest()}
         os.replace(out, lib)  # whole or not at all: a reader never sees half a library
+        write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
 
 
 def _n_instructions(f: ca.Function) -> int | None:
