@@ -66,6 +66,8 @@ import control as ct
 import numpy as np
 
 from ..errors import ArisError
+from ..files import atomic_path, jsonable
+from ..io.reproducible import strip_volatile, write_mat, write_npz
 
 __all__ = [
     "ActuatorData",
@@ -367,11 +369,27 @@ class DesignPlant:
         return np.abs(np.stack([H[i, i, :] for i in range(6)], axis=1))
 
     # ------------------------------------------------------------------ export
-    def export(self, path) -> list[Path]:
+    def export(self, path, controller: ct.StateSpace | None = None,
+               result: dict | None = None) -> list[Path]:
         """Write ``P`` to ``path`` (.npz or .mat) with nmeas, ncon and every signal name.
 
         In MATLAB: ``load(file); P = ss(A, B, C, D); [K, CL, g] = hinfsyn(P, nmeas, ncon)``.
         Written whole (temporary file, then rename); both formats when the suffix is omitted.
+        With ``SOURCE_DATE_EPOCH`` set the bytes depend on the contents only
+        (:mod:`aris_ctrl.io.reproducible`).
+
+        Parameters
+        ----------
+        path : path-like
+        controller : control.StateSpace, optional
+            A controller synthesised on ``P`` (design coordinates: ``u = K y`` with ``P``'s
+            scaled measurements and commands), stored as ``K_A, K_B, K_C, K_D`` so that
+            ``lft(P, ss(K_A, K_B, K_C, K_D))`` is the closed loop the synthesis judged.
+        result : dict, optional
+            The synthesis summary (:meth:`SynthesisResult.summary`); its ``gamma_claimed``,
+            ``norm`` (achieved) and ``solver.gamma_optimal`` are stored as the scalars
+            ``gamma_claimed``, ``norm_achieved`` and ``gamma_optimal`` (NaN when absent) and
+            the whole of it as the JSON string ``result``.
         """
         path = Path(path)
         data = {"A": self.P.A, "B": self.P.B, "C": self.P.C, "D": self.P.D,
@@ -382,11 +400,24 @@ class DesignPlant:
                 "S_y": self.S_y, "S_u": self.S_u,
                 "measurement_names": np.array(self.measurement_names, dtype=object),
                 "command_names": np.array(self.command_names, dtype=object),
-                "info": json.dumps(self.describe())}
+                "info": json.dumps(strip_volatile(self.describe()))}
+        if controller is not None:
+            data.update({f"K_{m}": np.asarray(getattr(controller, m), float)
+                         for m in "ABCD"})
+        if result is not None:
+            def num(v):
+                return float(v) if isinstance(v, int | float) else math.nan
+
+            data.update({"gamma_claimed": num(result.get("gamma_claimed")),
+                         "norm_achieved": num(result.get("norm")),
+                         "gamma_optimal": num((result.get("solver") or {}).get(
+                             "gamma_optimal")),
+                         "result": json.dumps(jsonable(strip_volatile(result)))})
         suffixes = [path.suffix] if path.suffix in (".npz", ".mat") else [".npz", ".mat"]
         out = []
         for suf in suffixes:
-            target = path.with_suffix(suf)
+            target = path.with_name(path.stem + suf) if path.suffix in (
+                ".npz", ".mat") else path.with_name(path.name + suf)
             out.append(_write_matrices(target, data))
         return out
 
@@ -400,19 +431,22 @@ class DesignPlant:
 
 
 def _write_matrices(target: Path, data: dict) -> Path:
-    import scipy.io
-
-    tmp = target.with_name(target.name + ".tmp")
-    if target.suffix == ".npz":
-        with tmp.open("wb") as fh:
-            np.savez(fh, **{k: (np.array(v, dtype=str) if isinstance(v, np.ndarray)
-                                and v.dtype == object else v) for k, v in data.items()})
-    else:
-        with tmp.open("wb") as fh:
-            scipy.io.savemat(fh, {k: (list(v) if isinstance(v, np.ndarray) and v.dtype == object
-                                      else v) for k, v in data.items()}, oned_as="column")
-    tmp.replace(target)
+    with atomic_path(target) as tmp, tmp.open("wb") as fh:
+        if target.suffix == ".npz":
+            write_npz(fh, {k: (np.array(v, dtype=str) if isinstance(v, np.ndarray)
+                               and v.dtype == object else v) for k, v in data.items()})
+        else:
+            write_mat(fh, {k: (_cell(v) if isinstance(v, np.ndarray) and v.dtype == object
+                               else v) for k, v in data.items()}, oned_as="column")
     return target
+
+
+def _cell(names) -> np.ndarray:
+    """A column cell array of strings for savemat (MATLAB/Octave read it as a cellstr)."""
+    cell = np.empty((len(names), 1), dtype=object)
+    for i, name in enumerate(names):
+        cell[i, 0] = str(name)
+    return cell
 
 
 def load_design_plant(path) -> dict:

@@ -20,6 +20,8 @@ A file holds
 ``toolbox``, ``toolbox_version``, ``created``
 =========================  ==========================================================
 
+With ``SOURCE_DATE_EPOCH`` set, the same model gives the same bytes (``created`` from it,
+``model_file`` without the folder; :mod:`aris_ctrl.io.reproducible`).
 The file is written whole or not at all: to a temporary file in the target folder, then
 moved into place; an existing file is replaced only with ``force=True``.
 ``aris_ctrl/matlab/aris_load.m`` builds an ``ss`` object with the names in MATLAB or Octave.
@@ -27,7 +29,6 @@ moved into place; an existing file is replaced only with ``force=True``.
 
 from __future__ import annotations
 
-import datetime as _dt
 import os
 import tempfile
 from pathlib import Path
@@ -39,6 +40,7 @@ from .. import __version__
 from ..analysis.linearize import OperatingPoint, signal_units
 from ..errors import ArisError
 from ..model.data import INTERNAL_UNITS, Model
+from .reproducible import created_stamp, stable_path, write_mat, write_npz
 
 __all__ = ["FORMATS", "save_linear_model", "load_linear_model", "matlab_dir"]
 
@@ -73,17 +75,15 @@ def _contents(sys: ct.StateSpace, model: Model, op: OperatingPoint, coordinates:
         "dist_point": np.asarray(P["dist_point"], float), "dist_frame": P["dist_frame"],
         "coordinates": coordinates,
         "units": dict(INTERNAL_UNITS),
-        "model_name": model.name, "model_file": str(model.path),
+        "model_name": model.name, "model_file": stable_path(model.path),
         "model_sha256": model.sha256,
         "reduced_mass": int(model.is_reduced_mass()),
         "toolbox": "aris-ctrl", "toolbox_version": __version__,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "created": created_stamp(),
     }
 
 
 def _write_mat(fh, data: dict) -> None:
-    from scipy.io import savemat
-
     out = {}
     for k, v in data.items():
         if k in _NAME_KEYS:
@@ -95,7 +95,7 @@ def _write_mat(fh, data: dict) -> None:
             out[k] = v.reshape(-1, 1)  # column vectors, as MATLAB users expect
         else:
             out[k] = v
-    savemat(fh, out, format="5", do_compression=True, oned_as="column")
+    write_mat(fh, out, format="5", do_compression=True, oned_as="column")
 
 
 def _write_npz(fh, data: dict) -> None:
@@ -108,7 +108,7 @@ def _write_npz(fh, data: dict) -> None:
                 out[f"units_{q}"] = np.array(u)
         else:
             out[k] = np.asarray(v)
-    np.savez_compressed(fh, **out)
+    write_npz(fh, out, compress=True)
 
 
 def save_linear_model(path, sys: ct.StateSpace, model: Model, op: OperatingPoint, *,

@@ -6,7 +6,11 @@ measurements (accelerometer heads ft/s², F axes; coil gaps ft) and ``u`` the co
 commands (A), its sample time, the signal names, and the provenance: the model and design
 files' SHA-256, the toolbox's and libraries' versions, the method, γ (claimed and achieved)
 and the stability margins.  The three files are written whole (temporary file, then rename)
-and never overwrite existing ones unless ``force=True``.
+and never overwrite existing ones unless ``force=True``.  With ``SOURCE_DATE_EPOCH`` set
+the bytes depend on the design, the model and the versions only
+(:mod:`aris_ctrl.io.reproducible`).  Beside them the job writes the generalized plant it
+synthesised on, ``NAME_plant.{npz,mat}`` (:meth:`DesignPlant.export
+<aris_ctrl.design.plant.DesignPlant.export>`), for a second implementation to check.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import control as ct
 import numpy as np
 
 from ..errors import ArisError
+from .reproducible import created_stamp, stable_path, strip_volatile, write_mat, write_npz
 
 __all__ = ["write_gain_files", "read_gain_file", "run_design", "DesignReport",
            "GainFileExistsError", "versions"]
@@ -79,8 +84,6 @@ def write_gain_files(out_dir, name: str, K: ct.StateSpace, provenance: dict,
     GainFileExistsError
         When one of the files exists and ``force`` is false (nothing is written then).
     """
-    import scipy.io
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     targets = [out_dir / f"{name}{s}" for s in (".npz", ".mat", ".json")]
@@ -97,12 +100,12 @@ def write_gain_files(out_dir, name: str, K: ct.StateSpace, provenance: dict,
     try:
         tmp = targets[0].with_name(targets[0].name + ".tmp")
         with tmp.open("wb") as fh:
-            np.savez(fh, **{k: (np.array(v, dtype=str) if isinstance(v, list) else v)
-                            for k, v in data.items()}, provenance=json.dumps(prov))
+            write_npz(fh, {**{k: (np.array(v, dtype=str) if isinstance(v, list) else v)
+                              for k, v in data.items()}, "provenance": json.dumps(prov)})
         tmps.append((tmp, targets[0]))
         tmp = targets[1].with_name(targets[1].name + ".tmp")
         with tmp.open("wb") as fh:
-            scipy.io.savemat(fh, {**data, "provenance": json.dumps(prov)}, oned_as="column")
+            write_mat(fh, {**data, "provenance": json.dumps(prov)}, oned_as="column")
         tmps.append((tmp, targets[1]))
         tmp = targets[2].with_name(targets[2].name + ".tmp")
         tmp.write_text(json.dumps({"A": data["A"].tolist(), "B": data["B"].tolist(),
@@ -205,7 +208,8 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     t0 = time.perf_counter()
     spec = load_design(design_path)
     out_dir = Path(out_dir) if out_dir is not None else spec.path.parent / "out"
-    targets = [out_dir / f"{spec.name}{s}" for s in (".npz", ".mat", ".json")]
+    targets = [out_dir / f"{spec.name}{s}" for s in (".npz", ".mat", ".json", "_plant.npz",
+                                                      "_plant.mat")]
     if not force and any(t.exists() for t in targets):
         raise GainFileExistsError(f"gain file(s) exist in {out_dir} for {spec.name} (use "
                                   "force to overwrite)")
@@ -217,7 +221,7 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
     c = np.concatenate([lk.damping for lk in model.linkages])
     G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
     times["model_and_linearization"] = time.perf_counter() - t0
-    info = {"model": str(model.path), "model_sha256": model.sha256,
+    info = {"model": stable_path(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "variant": model.variant,
             "umbilicals": len(model.umbilicals)}
     dp = design_plant(spec, G, model, info=info)
@@ -271,8 +275,9 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
         bb = report.validation.broadband
         if bb is not None:
             report.requirement = check_requirement(bb.t, bb.flotor_acc)
-    prov = {"design": spec.name, "design_file": str(spec.path), "design_sha256": spec.sha256,
-            "model_file": str(model.path), "model_sha256": model.sha256,
+    prov = {"design": spec.name, "design_file": stable_path(spec.path),
+            "design_sha256": spec.sha256,
+            "model_file": stable_path(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "method": spec.method,
             "gamma_claimed": res.gamma, "norm_achieved": res.norm, "norm_type": res.norm_type,
             "hinf_achieved": res.hinf, "sample_rate_hz": spec.sample_rate_hz,
@@ -280,14 +285,17 @@ def run_design(design_path, out_dir=None, force: bool = False, validate: bool | 
             "transmissibility_linear_db": trans, "versions": versions(),
             "units": {"inputs": "ft/s^2 (accelerometer heads, F axes), ft (gaps)",
                       "outputs": "A (coil current commands)"},
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            "created": created_stamp()}
     if report.validation is not None:
         prov["validation"] = report.validation.summary()
     if report.requirement is not None:
         prov["requirement"] = report.requirement.summary()
     Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
                      outputs=list(dp.command_names))
-    report.files = write_gain_files(out_dir, spec.name, Kd_named, prov, force=force)
+    report.files = write_gain_files(out_dir, spec.name, Kd_named, strip_volatile(prov),
+                                    force=force)
+    report.files += dp.export(out_dir / f"{spec.name}_plant", controller=res.controller,
+                              result=res.summary())
     times["total"] = time.perf_counter() - t0
     return report
 
