@@ -12,12 +12,12 @@ its gain file's JSON.
 from __future__ import annotations
 
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error
+from .progress import Progress
 
 __all__ = ["register"]
 
@@ -59,34 +59,6 @@ def _common(p):
     p.add_argument("--quiet", action="store_true", help="no progress messages")
 
 
-class _Progress:
-    """A tqdm bar over the job's steps (silent with --quiet or without tqdm)."""
-
-    def __init__(self, quiet: bool, total: int):
-        self.bar = None
-        if not quiet:
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, file=sys.stderr, leave=False,
-                                bar_format="{desc} [{elapsed}] {bar:20} {n}/{total}")
-            except ImportError:  # pragma: no cover - tqdm is a dependency
-                self.bar = None
-
-    def step(self, text: str):
-        if self.bar is not None:
-            self.bar.set_description_str(text)
-            self.bar.refresh()
-
-    def done(self):
-        if self.bar is not None:
-            self.bar.update(1)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
 def _job(design, out_dir, force, validate, quiet):
     """run_design with the model from the cache; a numerical failure becomes an ArisError
     (exit 1, no traceback)."""
@@ -107,7 +79,7 @@ def _run_job(design, out_dir, force, validate, quiet):
     spec = load_design(design)
     do_val = spec.validation.enabled if validate is None else validate
     n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
-    prog = _Progress(quiet, 2 + n_val)
+    prog = Progress(quiet, 2 + n_val)
     t0 = time.perf_counter()
 
     def advance(label):
@@ -121,6 +93,7 @@ def _run_job(design, out_dir, force, validate, quiet):
         prog.step("synthesis" + (", then the nonlinear validation" if do_val else ""))
         rep = run_design(design, out_dir, force=force, validate=validate, plant=plant,
                          progress=advance)
+        prog.step("synthesis and gain files")
         prog.done()
     finally:
         prog.close()
