@@ -207,3 +207,25 @@ def test_several_processes_on_an_empty_cache_build_each_entry_once(tmp_path, sin
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the entry the processes left is valid and private
         assert load_or_build(single_plant.model, cache_root).info["cache_status"] == "hit"
+
+
+def test_entry_in_another_serialization_is_rebuilt_not_loaded_as_a_null_function(
+        tmp_path, single_model, single_plant):
+    """``Function.deserialize`` returns a *null* Function (no exception) for the bytes of
+    ``Function.save``, which earlier versions wrote: such an entry must be rebuilt, whether
+    its manifest names the format or (an old manifest) not."""
+    import hashlib
+
+    assert load_or_build(single_model, tmp_path).info["cache_status"] == "miss"
+    entry = tmp_path / model_key(single_model)[:32]
+    manifest = json.loads((entry / "manifest.json").read_text())
+    single_plant.rhs.save(str(entry / "rhs.casadi"))  # the other serialization
+    manifest["files"]["rhs"] = hashlib.sha256((entry / "rhs.casadi").read_bytes()).hexdigest()
+    (entry / "manifest.json").write_text(json.dumps(manifest))
+    again = load_or_build(single_model, tmp_path)
+    assert again.info["cache_status"] == "rebuilt" and not again.rhs.is_null()
+    manifest = json.loads((entry / "manifest.json").read_text())  # the rebuilt, valid one
+    del manifest["format"]  # as an earlier version's manifest: files valid, format unnamed
+    (entry / "manifest.json").write_text(json.dumps(manifest))
+    assert load_or_build(single_model, tmp_path).info["cache_status"] == "rebuilt"
+    assert load_or_build(single_model, tmp_path).info["cache_status"] == "hit"

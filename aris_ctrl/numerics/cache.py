@@ -33,6 +33,11 @@ from .secure import CacheSecurityWarning, unsafe_reason
 __all__ = ["cache_dir", "file_sha256", "load_functions", "entry_refusal", "store_functions"]
 
 
+#: How an entry's files are written: ``casadi.Function.serialize()`` text (entries written
+#: with ``Function.save`` by earlier versions are rebuilt, not read).
+FORMAT = "casadi-serialize-1"
+
+
 def cache_dir() -> Path:
     """The cache folder: ``$ARIS_CTRL_CACHE``, else ``$XDG_CACHE_HOME/aris-ctrl`` (an
     absolute ``XDG_CACHE_HOME`` only, as the XDG specification says), else
@@ -66,14 +71,18 @@ def load_functions(entry: Path, key: str, names) -> tuple[dict, dict] | None:
         return None
     try:
         meta = json.loads((entry / "manifest.json").read_bytes())
-        if meta.get("key") != key or set(meta["files"]) != set(names):
+        if (meta.get("key") != key or set(meta["files"]) != set(names)
+                or meta.get("format") != FORMAT):
             return None
         funcs = {}
         for name in names:
             blob = (entry / f"{name}.casadi").read_bytes()  # read once: hash what is used
             if hashlib.sha256(blob).hexdigest() != meta["files"][name]:
                 return None
-            funcs[name] = ca.Function.deserialize(blob.decode("ascii"))
+            f = ca.Function.deserialize(blob.decode("ascii"))
+            if f.is_null():  # CasADi returns a null Function for bytes it cannot read
+                return None
+            funcs[name] = f
         return funcs, meta
     except (OSError, ValueError, KeyError, RuntimeError, TypeError, UnicodeDecodeError):
         return None
@@ -108,7 +117,8 @@ def store_functions(entry: Path, key: str, functions: dict, meta: dict) -> None:
             (tmp / f"{name}.casadi").write_bytes(blob)
             files[name] = hashlib.sha256(blob).hexdigest()
         (tmp / "manifest.json").write_text(json.dumps(
-            {**meta, "key": key, "files": files, "casadi": ca.__version__}, indent=1))
+            {**meta, "key": key, "files": files, "casadi": ca.__version__, "format": FORMAT},
+            indent=1))
         try:
             os.rename(tmp, entry)
         except OSError:  # an entry is there (a stale one, or a concurrent writer's)
