@@ -27,16 +27,9 @@ REPO = Path(__file__).resolve().parents[1]
 SINGLE = REPO / "models" / "aris_single.toml"
 
 
-def _have_compiler() -> bool:
-    old = os.environ.pop("ARIS_CTRL_COMPILE", None)
-    try:
-        return codegen.compiler() is not None
-    finally:
-        if old is not None:
-            os.environ["ARIS_CTRL_COMPILE"] = old
-
-
-needs_cc = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
+needs_cc = pytest.mark.skipif(  # the compilers codegen.compiler() looks for
+    not any(shutil.which(c) for c in (os.environ.get("CC", "cc").split()[0], "gcc", "clang")),
+    reason="no C compiler")
 
 
 def _mode(p: Path) -> int:
