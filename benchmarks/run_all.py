@@ -86,7 +86,7 @@ N_ACT = 8
 def _load(variant=None, umbilicals=True):
     import dataclasses
 
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -271,7 +271,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     import casadi as ca
 
     from aris_ctrl.analysis import compiled
-    from aris_ctrl.analysis.simulate import _DEFAULT_OPTS
+    from aris_ctrl.analysis.simulate import INTEGRATOR_OPTIONS
 
     n = plant.n_act
     k, c, rd, df = plant.default_parameters()
@@ -285,7 +285,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
             continue
         x = ca.MX.sym("x", 12)
         F = ca.integrator(f"stats_{mode}", "cvodes", {"x": x, "ode": g(x, w, p, 0.025)},
-                          0.0, [float(t) for t in np.arange(1, 439) * 0.01], _DEFAULT_OPTS)
+                          0.0, [float(t) for t in np.arange(1, 439) * 0.01], INTEGRATOR_OPTIONS)
         F(x0=np.zeros(12))
         med, _ = _median_time(lambda F=F: F(x0=np.zeros(12)), 3)
         st = F.stats()
@@ -412,9 +412,11 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
     JSON stages: ``ready`` (set-up, synthesis, the compile step timed on its own),
     ``closed_loop`` (``repeat`` runs), ``bound`` (what one sample costs)."""
     from aris_ctrl.analysis.compiled import compiled_plant
+    from aris_ctrl.conventions import TRANSMISSION_LIMIT
     from aris_ctrl.design import synthesis as syn
-    from aris_ctrl.design.validate import TRANSMISSION_LIMIT, simulate_closed_loop
-    from aris_ctrl.io.gains import method_options
+    from aris_ctrl.design.loop import discretize
+    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.validate import simulate_closed_loop
     from aris_ctrl.numerics import codegen
 
     d = _design_setup()
@@ -422,7 +424,7 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
     t0 = time.perf_counter()
     res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
     Kc = dp.to_physical(res.controller, name="Kc")
-    Kd = syn.discretize(Kc, spec.sample_time, spec.discretization)
+    Kd = discretize(Kc, spec.sample_time, spec.discretization)
     synthesis_s = time.perf_counter() - t0
     compiled = mode == "compiled"
     compile_s, compiled_functions = None, []
@@ -451,8 +453,8 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
         t0 = time.perf_counter()
         inp = _broadband_inputs(spec, dp, Kd, duration)
         t1 = time.perf_counter()
-        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], k=d["k"],
-                                   c=d["c"], noise=inp["noise"], compiled=compiled)
+        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], stiffness=d["k"],
+                                   damping=d["c"], noise=inp["noise"], compiled=compiled)
         runs.append(time.perf_counter() - t0)
         inputs.append(t1 - t0)
     wall = statistics.median(runs)
@@ -477,21 +479,21 @@ def child_closed_loop(mode: str, duration: float, repeat: int = 1) -> None:
 def _sample_cost(plant, dp, Kd, inp, run, k, c, compiled: bool, n: int,
                  rounds: int = 5) -> dict:
     """What one sample of the sampled loop costs: the zero-order-hold step that
-    ``simulate_closed_loop`` builds (``validate._Loop.zoh_step``), mapped over ``n``
+    ``simulate_closed_loop`` builds (``validate.NonlinearLoop.zoh_step``), mapped over ``n``
     samples, against the plant functions it calls — counted in the step's own algorithm —
     each timed alone on ``calls × n`` points of the run (one ``Function.map``, no Python in
-    between), and the outputs' collection afterwards (``_Loop.collect``); medians of
+    between), and the outputs' collection afterwards (``NonlinearLoop.collect``); medians of
     ``rounds`` interleaved rounds."""
     from collections import Counter
 
     import casadi as ca
 
-    from aris_ctrl.design.validate import _Loop, _stator_fun
+    from aris_ctrl.design.validate import NonlinearLoop, stator_function
 
     t_all, Z = inp["t"], run.z
     t0 = time.perf_counter()
-    L = _Loop(plant, dp, Kd, k, c, compiled=compiled)
-    a_fun = _stator_fun(inp["S"], t_all)
+    L = NonlinearLoop(plant, dp, Kd, k, c, compiled=compiled)
+    a_fun = stator_function(inp["S"], t_all)
     ny = len(dp.measurement_names)
     z, t, nz = ca.MX.sym("z", L.N), ca.MX.sym("t"), ca.MX.sym("noise", ny)
     step = ca.Function("zoh_step", [z, t, nz], [L.zoh_step(z, t, a_fun, nz)])
@@ -600,6 +602,17 @@ def _verdict(value, target, smaller_is_better=True) -> str:
 
 
 def report(R: dict) -> str:
+    """RESULTS.md from the measurements ``R`` (the JSON this script writes)."""
+    L = _report_header(R)
+    for section in (_report_summary, _report_build, _report_sympy, _report_rhs,
+                    _report_simulation, _report_linearization, _report_synthesis,
+                    _report_closed_loop, _report_pending):
+        L += section(R)
+    return "\n".join(L)
+
+
+def _report_header(R: dict) -> list[str]:
+    """Title, date and machine."""
     L = ["# aris-ctrl benchmarks", "",
          f"Generated by `benchmarks/run_all.py`, measured on "
          f"{R.get('generated') or time.strftime('%Y-%m-%d %H:%M %Z')}.", "",
@@ -607,13 +620,18 @@ def report(R: dict) -> str:
          "Every figure is the median of several runs (the count is given) on a machine shared "
          "with other work: the load average is in the machine line, and a loaded core "
          "inflates every wall time here, SymPy's and aris-ctrl's alike.", ""]
-    b, e, s, lin = R["build"], R["eval"], R["sim"], R["linearization"]
+    return L
+
+
+def _sympy_ratio(R: dict) -> tuple:
+    """(ratio, text): SymPy's build time over aris-ctrl's at 8 linkages, from
+    compare_sympy.py where both were measured back to back."""
+    b = R["build"]
     sym = R.get("sympy") or {}
     s8 = (sym.get("sizes") or {}).get("8", {})
     s8s = s8.get("sympy") or {}
     ratio8 = None
     ratio_txt = "SymPy not run"
-    # the ratio from compare_sympy.py, where both were measured back to back
     a8 = s8.get("aris") or {}
     a_t, kq = a8.get("seconds") or b.get("build_s"), a8.get("kane_equations_s")
     if s8s.get("seconds") is not None and a_t:
@@ -624,10 +642,17 @@ def report(R: dict) -> str:
     elif s8s and a_t:
         ratio8 = sym["cap_s"] / a_t
         ratio_txt = (f"> {ratio8:.0f}× (SymPy not finished in {sym['cap_s'] / 60:.0f} min)")
+    return ratio8, ratio_txt
+
+
+def _report_summary(R: dict) -> list[str]:
+    """The summary table: every headline figure against its target."""
+    b, e, s, lin = R["build"], R["eval"], R["sim"], R["linearization"]
+    cl, syn = R["closed_loop"], R["synthesis"]
+    ratio8, ratio_txt = _sympy_ratio(R)
+    L: list[str] = []
     sim2c = s.get("fig2_compiled") or {}
     sim2i = s.get("fig2_interpreted") or {}
-    cl, syn = R["closed_loop"], R["synthesis"]
-
     L += ["## Summary", "",
           "| measurement | interpreted | compiled | ratio to SymPy | target | verdict |",
           "|---|---:|---:|---:|---|---|",
@@ -680,29 +705,38 @@ def report(R: dict) -> str:
     else:
         L.append(f"| synthesis: LMI vs Riccati | {syn.get('why', NA)} | — | — | — | — |")
     L.append("")
+    return L
 
-    L += ["## Build", "",
-          f"`build_plant` of the nominal model ({b['n_q']} coordinates, {b['n_bodies']} "
-          f"bodies, 42 velocity constraints), fresh process, median of {len(b['runs'])}: "
-          f"{fmt_t(b['build_s'])}, of which Kane's equations (`KaneSystem.equations`: "
-          f"partial velocities, A_rs by eight 6 × 6 block solves, Fr + Fr*) "
-          f"{fmt_t(b.get('kane_equations_s'))} and the construction of the CasADi Functions "
-          f"(sorting the expression graphs, common-subexpression elimination of the "
-          f"right-hand side) {fmt_t(b.get('functions_s'))}; peak RSS "
-          f"{b.get('peak_rss_mb') or 0:.0f} MB.  Against SymPy the build is bounded by that "
-          "Function construction: the derivation itself is several hundred times faster.",
-          ""]
 
-    # SymPy
-    L += ["## aris-ctrl against SymPy's KanesMethod", "",
-          "The same ARIS model — the nominal file's first N linkages, with its umbilicals — "
-          "derived by `sympy.physics.mechanics.KanesMethod` (`benchmarks/sympy_model.py`: "
-          "`ReferenceFrame.orient_axis` for the SIMPROT chain, `RigidBody` for pushrods, arms "
-          "and flotor, joint springs and dampers as equal-and-opposite torque pairs, "
-          "`u_dependent` and `velocity_constraints` for N > 1) and by `build_plant`, each in "
-          "its own process (wall time; peak RSS from `getrusage`, or `VmHWM` when SymPy is "
-          "stopped at the cap).  aris-ctrl's figure also builds the reduced right-hand side, "
-          "inverse kinematics and outputs; SymPy's is the derivation of M and f only.", ""]
+def _report_build(R: dict) -> list[str]:
+    """The build section."""
+    b = R["build"]
+    L = ["## Build", "",
+         f"`build_plant` of the nominal model ({b['n_q']} coordinates, {b['n_bodies']} "
+         f"bodies, 42 velocity constraints), fresh process, median of {len(b['runs'])}: "
+         f"{fmt_t(b['build_s'])}, of which Kane's equations (`KaneSystem.equations`: "
+         f"partial velocities, A_rs by eight 6 × 6 block solves, Fr + Fr*) "
+         f"{fmt_t(b.get('kane_equations_s'))} and the construction of the CasADi Functions "
+         f"(sorting the expression graphs, common-subexpression elimination of the "
+         f"right-hand side) {fmt_t(b.get('functions_s'))}; peak RSS "
+         f"{b.get('peak_rss_mb') or 0:.0f} MB.  Against SymPy the build is bounded by that "
+         "Function construction: the derivation itself is several hundred times faster.",
+         ""]
+    return L
+
+
+def _report_sympy(R: dict) -> list[str]:
+    """aris-ctrl against SymPy's KanesMethod."""
+    sym = R.get("sympy") or {}
+    L = ["## aris-ctrl against SymPy's KanesMethod", "",
+         "The same ARIS model — the nominal file's first N linkages, with its umbilicals — "
+         "derived by `sympy.physics.mechanics.KanesMethod` (`benchmarks/sympy_model.py`: "
+         "`ReferenceFrame.orient_axis` for the SIMPROT chain, `RigidBody` for pushrods, arms "
+         "and flotor, joint springs and dampers as equal-and-opposite torque pairs, "
+         "`u_dependent` and `velocity_constraints` for N > 1) and by `build_plant`, each in "
+         "its own process (wall time; peak RSS from `getrusage`, or `VmHWM` when SymPy is "
+         "stopped at the cap).  aris-ctrl's figure also builds the reduced right-hand side, "
+         "inverse kinematics and outputs; SymPy's is the derivation of M and f only.", ""]
     if sym:
         L += [compare_sympy.table(sym), "",
               f"SymPy capped at {sym['cap_s'] / 60:.0f} min per size. *What was compared*: "
@@ -720,17 +754,21 @@ def report(R: dict) -> str:
               f"SymPy run: {sym.get('machine', '')}", ""]
     else:
         L += ["`benchmarks/compare_sympy.py` has not been run on this machine.", ""]
+    return L
 
-    # eval detail
-    L += ["## Right-hand side", "",
-          "| function | instructions | per evaluation (batch) | per call from Python |",
-          "|---|---:|---:|---:|",
-          f"| `plant.rhs`, interpreted | {e['instructions']['rhs']} | "
-          f"{fmt_t(e['rhs_interpreted'])} | {fmt_t(e['rhs_interpreted_call'])} |",
-          f"| guarded rhs (the simulator's ODE: rhs + full-extension guard, one inverse "
-          f"kinematics), interpreted | "
-          f"{e['instructions']['guarded rhs (rhs + guard, one IK)']} | "
-          f"{fmt_t(e['guarded_interpreted'])} | — |"]
+
+def _report_rhs(R: dict) -> list[str]:
+    """The right-hand side: instructions, evaluation cost, what bounds it."""
+    e = R["eval"]
+    L = ["## Right-hand side", "",
+         "| function | instructions | per evaluation (batch) | per call from Python |",
+         "|---|---:|---:|---:|",
+         f"| `plant.rhs`, interpreted | {e['instructions']['rhs']} | "
+         f"{fmt_t(e['rhs_interpreted'])} | {fmt_t(e['rhs_interpreted_call'])} |",
+         f"| guarded rhs (the simulator's ODE: rhs + full-extension guard, one inverse "
+         f"kinematics), interpreted | "
+         f"{e['instructions']['guarded rhs (rhs + guard, one IK)']} | "
+         f"{fmt_t(e['guarded_interpreted'])} | — |"]
     if e.get("compiled"):
         bi = e.get("build_info") or {}
         L.append(f"| guarded rhs, compiled (`gcc -O2`, the default) | same | "
@@ -763,19 +801,23 @@ def report(R: dict) -> str:
     else:
         L += ["", "No compiled figures: " + "; ".join(e.get("compile_warnings") or ["—"])]
     L.append("")
+    return L
 
-    # simulation detail
-    L += ["## Simulation", "",
-          "`simulate(plant, linspace(0, 10, 1001), {'fd_x': 1 lbf}, stiffness=low)` on the "
-          "paper's model (no umbilicals), warm (integrators cached), and figure 1's 0.2-rad/s "
-          "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
-                       if s["simulate_uses_codegen"] else
-                       "The simulator does not use compiled code yet: *compiled* is "
-                       "`simulate(compiled.compiled_plant(plant), …)` (rhs, inverse "
-                       "kinematics and outputs compiled; the change proposed for "
-                       "`simulate.py` does exactly this)."), "",
-          "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
-          "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
+
+def _report_simulation(R: dict) -> list[str]:
+    """The simulation: scenarios, the ODE alone, a profile."""
+    s = R["sim"]
+    L = ["## Simulation", "",
+         "`simulate(plant, linspace(0, 10, 1001), {'fd_x': 1 lbf}, stiffness=low)` on the "
+         "paper's model (no umbilicals), warm (integrators cached), and figure 1's 0.2-rad/s "
+         "sine.  " + ("The simulator uses `codegen.guarded_rhs` itself."
+                      if s["simulate_uses_codegen"] else
+                      "The simulator does not use compiled code yet: *compiled* is "
+                      "`simulate(compiled.compiled_plant(plant), …)` (rhs, inverse "
+                      "kinematics and outputs compiled; the change proposed for "
+                      "`simulate.py` does exactly this)."), "",
+         "| scenario | mode | simulated | wall (median) | first call | wall per 10 s | "
+         "real-time factor | stopped by |", "|---|---|---:|---:|---:|---:|---:|---|"]
     for name in ("fig2", "fig1"):
         for mode in ("interpreted", "compiled"):
             r = s.get(f"{name}_{mode}")
@@ -807,19 +849,29 @@ def report(R: dict) -> str:
     for row in s["profile"]:
         L.append(f"| {fmt_t(row['cumulative_s'])} | {row['calls']} | `{row['where']}` |")
     L.append("")
+    return L
 
-    # linearization
-    L += ["## Linearization", "",
-          f"`linearize(plant)` at home: first call {fmt_t(lin['first_call_s'])} (builds the "
-          f"SX Jacobian of ẋ and y, {lin['instructions']} instructions), then "
-          f"{fmt_t(lin['warm_s'])} per call; the Jacobian function alone "
-          f"{fmt_t(lin['jacobian_eval_interpreted_s'])} interpreted"
-          + (f", {fmt_t(lin['jacobian_eval_compiled_s'])} compiled"
-             if lin.get("jacobian_eval_compiled_s") else
-             " (compiled: `codegen.compiled_linearization`, not built here — its C takes "
-             "many minutes of `gcc -O2` at this size; `run_all.py --compile-linearization` "
-             "builds it)") + ".", ""]
 
+def _report_linearization(R: dict) -> list[str]:
+    """The linearization."""
+    lin = R["linearization"]
+    L = ["## Linearization", "",
+         f"`linearize(plant)` at home: first call {fmt_t(lin['first_call_s'])} (builds the "
+         f"SX Jacobian of ẋ and y, {lin['instructions']} instructions), then "
+         f"{fmt_t(lin['warm_s'])} per call; the Jacobian function alone "
+         f"{fmt_t(lin['jacobian_eval_interpreted_s'])} interpreted"
+         + (f", {fmt_t(lin['jacobian_eval_compiled_s'])} compiled"
+            if lin.get("jacobian_eval_compiled_s") else
+            " (compiled: `codegen.compiled_linearization`, not built here — its C takes "
+            "many minutes of `gcc -O2` at this size; `run_all.py --compile-linearization` "
+            "builds it)") + ".", ""]
+    return L
+
+
+def _report_synthesis(R: dict) -> list[str]:
+    """Synthesis times, LMI against Riccati."""
+    syn = R["synthesis"]
+    L: list[str] = []
     if syn["status"] == "ok":
         L += ["## Synthesis", "",
               f"On the design plant of `designs/{DESIGN}` (its set-up — model, plant, "
@@ -836,145 +888,178 @@ def report(R: dict) -> str:
                      f" | {'—' if hinf is None else f'{hinf:.4g}'} | "
                      f"{('failed: ' + r['error']) if r.get('error') else ''} |")
         L.append("")
-    if cl["status"] == "ok":
-        ref = cl.get("compiled") or cl.get("interpreted") or {}
-        h = ref.get("sample_time_s") or 1e-3
-        n_s = int(round(cl["duration_s"] / h))
-        L += ["## Closed-loop validation", "",
-              f"`validate_design`'s broadband run of `designs/{DESIGN}`, "
-              f"{cl['duration_s']:.0f} s of it (the design file's run is "
-              f"{ref.get('design_duration_s', float('nan')):g} s): the discrete controller "
-              f"`synthesis.discretize(Kc, {h:g}, \"{ref.get('discretization', '?')}\")` "
-              f"({ref.get('n_controller_states', '?')} states; `{ref.get('method', '?')}` "
-              "synthesis) in `simulate_closed_loop`'s sampled loop — per "
-              f"{h * 1e3:g}-ms sample the measurement plus the sensors' noise "
-              "(`measurement_noise`), the controller's difference equation, the coil lags "
-              "exact under the held command and the plant by one RK4 step, all in one CasADi "
-              f"`mapaccum` over the {n_s} samples, then the outputs evaluated at every "
-              "sample — from the inertial start (`inertial_start`), under the ISS-like "
-              "stator acceleration (`iss_like_stator_acceleration`, the design file's factor "
-              "and seed).  Each mode in its own child process, capped at "
-              f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
-              "*compiled*: `compiled=True`, what `validate_design` passes "
-              "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
-              "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
-              "Before the run, not in its time: model, plant, linearization and design plant "
-              f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
-              f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
-              "per sample | of which inputs | compile (once) | largest gap | largest coil "
-              "force | smallest transmission |",
-              "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
-        for mode in ("interpreted", "compiled"):
-            r = cl.get(mode) or {}
-            comp = "—"
-            if mode == "compiled" and r.get("compile_s") is not None:
-                libs = r.get("libraries") or {}
-                first = sum((libs.get(nm) or {}).get("compile_s") or 0.0
-                            for nm in ("rhs", "inverse", "outputs"))
-                comp = (f"{fmt_t(r['compile_s'])} (the three libraries loaded from the disk "
-                        f"cache; their first build took {fmt_t(first)} of gcc)"
-                        if libs.get("_cached_before") else
-                        f"{fmt_t(r['compile_s'])} (first build: gcc)")
-            if r.get("wall_s") is None:
-                L.append(f"| {mode} | {_cl_cell(cl, mode)} | — | — | — | — | {comp} | — | — "
-                         "| — |")
-                continue
-            L.append(f"| {mode} | {fmt_t(r['wall_s'])} | {len(r.get('runs') or [])} | "
-                     f"{r['rtf']:.3g}× | {fmt_t(r['per_sample_s'])} | "
-                     f"{fmt_t(r.get('inputs_s'))} | {comp} | {r['max_gap_ft']:.3g} ft | "
-                     f"{r['max_force_lbf']:.3g} lbf | {r['min_transmission']:.6f} |")
-        rows, acct = [], []
-        rounds = None
-        for mode in ("interpreted", "compiled"):
-            r = cl.get(mode) or {}
-            b_ = r.get("bound") or {}
-            if b_.get("step_s") is None:
-                if b_.get("error"):
-                    rows.append(f"| {mode} | failed: {b_['error'][:200]} |||||||||")
-                continue
-            rounds = b_.get("rounds")
-            calls, pc = b_["calls"], b_["per_call_s"]
-            rn, on = b_["rhs_name"], b_["outputs_name"]
-            other = [nm for nm in calls if nm not in (rn, on)]
-            rest = b_["rest_s"]
-            rest_txt = (fmt_t(rest) if rest >= 0 else
-                        f"≈ 0 (the calls timed alone come to {-rest / b_['step_s']:.0%} "
-                        "more than the step)")
-            rows.append(
-                f"| {mode} | {b_['n_steps']} | {fmt_t(b_['step_s'])} | "
-                + ", ".join(f"{nm} × {calls[nm]}" for nm in calls) + " | "
-                f"{fmt_t(pc.get(rn))} | {fmt_t(pc.get(on))} | "
-                + ", ".join(fmt_t(pc[nm]) for nm in other) + " | "
-                f"{fmt_t(b_['calls_s'])} | {rest_txt} | "
-                f"{fmt_t(b_['collect_per_sample_s'])} |")
-            if r.get("wall_s") is not None:
-                nf = b_["n_full"]
-                steps, coll = nf * b_["step_s"], (nf + 1) * b_["collect_per_sample_s"]
-                other_s = r["wall_s"] - b_["mapaccum_full_s"] - steps - coll
-                acct.append(f"| {mode} | {fmt_t(r['wall_s'])} | "
-                            f"{fmt_t(b_['mapaccum_full_s'])} | {fmt_t(steps)} | "
-                            f"{fmt_t(coll)} | {fmt_t(other_s) if other_s > 0 else '≈ 0'} |")
-        if rows:
-            L += ["", "**What one sample costs.**  The zero-order-hold step "
-                  "`simulate_closed_loop` builds (`validate._Loop.zoh_step`), mapped over the "
-                  "run's first N samples by the same `mapaccum`, against the functions it "
-                  "calls — counted in the step's own algorithm — each timed alone on "
-                  "(calls × N) points of the run through one `Function.map` (no Python in "
-                  f"between); medians of {rounds} interleaved rounds.  The rest of the step is "
-                  "CasADi's MX virtual machine: the controller's difference equation (dense "
-                  "matrix products), the coil lags, the RK4 sums, the clamped times.  After "
-                  "the run `collect` evaluates the outputs once more at every sample "
-                  "(accelerations, gaps, transmission).", "",
-                  "| plant functions | N | step (per sample) | calls per step | rhs per call "
-                  "| outputs per call | stator interpolant per call | calls, total | rest of "
-                  "the step | collection (per sample) |",
-                  "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|", *rows]
-        if acct:
-            L += ["", f"The {cl['duration_s']:.0f}-s runs from these figures: building the "
-                  f"`mapaccum` of {n_s} steps (timed on its own), the steps (N × the step), "
-                  "the collection, and what remains (the inputs, converting the results to "
-                  "NumPy, the loop's set-up):", "",
-                  "| plant functions | wall | `mapaccum` construction | steps | collection "
-                  "| rest |", "|---|---:|---:|---:|---:|---:|", *acct]
-        rc = cl.get("compiled") or {}
-        bc = rc.get("bound") or {}
-        if rc.get("wall_s") and bc.get("step_s") is not None:
-            budget = TARGETS["closed_loop100_s"] / (100.0 / h)
-            rn, on = bc["rhs_name"], bc["outputs_name"]
-            nr, no = bc["calls"].get(rn, 0), bc["calls"].get(on, 0)
-            rhs_c, out_c = bc["per_call_s"].get(rn, 0.0), bc["per_call_s"].get(on, 0.0)
-            plant_c = nr * rhs_c + no * out_c
-            floor = plant_c + bc["collect_per_sample_s"]
-            nf = bc["n_full"]
-            L += ["", f"**What bounds it.**  2 s for 100 s is {fmt_t(budget)} per "
-                  f"{h * 1e3:g}-ms sample, everything included; compiled, a sample costs "
-                  f"{fmt_t(rc['per_sample_s'])}.  First, a fixed cost: CasADi's construction "
-                  f"of the `mapaccum` of {nf} steps takes {fmt_t(bc['mapaccum_full_s'])} "
-                  f"({bc['mapaccum_full_s'] / rc['wall_s']:.0%} of the run) against "
-                  f"{fmt_t(bc['mapaccum_one_less_s'])} for {nf - 1} steps: the "
-                  "construction's cost jumps when the step count reaches a power of ten (the "
-                  "`mapaccum` is a tower of nested loops of at most `base` = 10 "
-                  "iterations).  Then "
-                  f"per sample: {nr} right-hand sides (RK4, {fmt_t(rhs_c)} each, "
-                  f"{bc['rhs_instructions']} SX instructions) and {no} evaluation of the "
-                  f"outputs (the measurements: {fmt_t(out_c)}, {bc['outputs_instructions']} "
-                  "instructions — they include the accelerations, a right-hand side of their "
-                  f"own) = {fmt_t(plant_c)} of the plant's C in the step's "
-                  f"{fmt_t(bc['step_s'])}, and one more outputs evaluation in the collection "
-                  f"({fmt_t(bc['collect_per_sample_s'])}): {fmt_t(floor)} per sample, "
-                  f"{floor / budget:.1f}× the budget, before anything else.  A single compiled "
-                  f"right-hand side ({fmt_t(rhs_c)}) is {rhs_c / budget:.0%} of the budget on "
-                  "its own, so 100 s in 2 s is out of reach of any scheme that evaluates "
-                  "this plant several times per 1-ms sample; the loop driver is not the "
-                  f"problem (the rest of the step: {fmt_t(max(bc['rest_s'], 0.0))}).  Within "
-                  "reach in `validate.py`: the `mapaccum` built for fewer steps (≤ 99999, or "
-                  "10⁴ called in chunks) and the outputs `collect` needs returned by the step "
-                  "(it evaluates them at the same state and time) would take the run to about "
-                  f"{fmt_t(nf * (bc['step_s'] + 0.0) + bc['build_s'])}; below that it needs a "
-                  "cheaper plant (see *Right-hand side*) or fewer right-hand sides per "
-                  "sample.", ""]
-        else:
-            L.append("")
+    return L
+
+
+def _report_closed_loop(R: dict) -> list[str]:
+    """The closed-loop validation: the runs, what one sample costs, what bounds it."""
+    cl = R["closed_loop"]
+    if cl["status"] != "ok":
+        return []
+    ref = cl.get("compiled") or cl.get("interpreted") or {}
+    h = ref.get("sample_time_s") or 1e-3
+    n_s = int(round(cl["duration_s"] / h))
+    return (_closed_loop_runs(cl, ref, h, n_s) + _closed_loop_sample_cost(cl, n_s)
+            + _closed_loop_bound(cl, h))
+
+
+def _closed_loop_runs(cl: dict, ref: dict, h: float, n_s: int) -> list[str]:
+    """The table of the closed-loop runs."""
+    L = ["## Closed-loop validation", "",
+         f"`validate_design`'s broadband run of `designs/{DESIGN}`, "
+         f"{cl['duration_s']:.0f} s of it (the design file's run is "
+         f"{ref.get('design_duration_s', float('nan')):g} s): the discrete controller "
+         f"`synthesis.discretize(Kc, {h:g}, \"{ref.get('discretization', '?')}\")` "
+         f"({ref.get('n_controller_states', '?')} states; `{ref.get('method', '?')}` "
+         "synthesis) in `simulate_closed_loop`'s sampled loop — per "
+         f"{h * 1e3:g}-ms sample the measurement plus the sensors' noise "
+         "(`measurement_noise`), the controller's difference equation, the coil lags "
+         "exact under the held command and the plant by one RK4 step, all in one CasADi "
+         f"`mapaccum` over the {n_s} samples, then the outputs evaluated at every "
+         "sample — from the inertial start (`inertial_start`), under the ISS-like "
+         "stator acceleration (`iss_like_stator_acceleration`, the design file's factor "
+         "and seed).  Each mode in its own child process, capped at "
+         f"{cl['cap_s'] / 60:.0f} min; the wall time includes making those inputs.  "
+         "*compiled*: `compiled=True`, what `validate_design` passes "
+         "(`codegen.compiled_plant`: rhs, inverse kinematics and outputs in C, "
+         "`gcc -O2`); *interpreted*: `compiled=False` (CasADi's SX virtual machine).  "
+         "Before the run, not in its time: model, plant, linearization and design plant "
+         f"{fmt_t(ref.get('setup_s'))}, synthesis {fmt_t(ref.get('synthesis_s'))}.", "",
+         f"| plant functions | {cl['duration_s']:.0f} s wall | runs | real-time factor | "
+         "per sample | of which inputs | compile (once) | largest gap | largest coil "
+         "force | smallest transmission |",
+         "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
+    for mode in ("interpreted", "compiled"):
+        r = cl.get(mode) or {}
+        comp = "—"
+        if mode == "compiled" and r.get("compile_s") is not None:
+            libs = r.get("libraries") or {}
+            first = sum((libs.get(nm) or {}).get("compile_s") or 0.0
+                        for nm in ("rhs", "inverse", "outputs"))
+            comp = (f"{fmt_t(r['compile_s'])} (the three libraries loaded from the disk "
+                    f"cache; their first build took {fmt_t(first)} of gcc)"
+                    if libs.get("_cached_before") else
+                    f"{fmt_t(r['compile_s'])} (first build: gcc)")
+        if r.get("wall_s") is None:
+            L.append(f"| {mode} | {_cl_cell(cl, mode)} | — | — | — | — | {comp} | — | — "
+                     "| — |")
+            continue
+        L.append(f"| {mode} | {fmt_t(r['wall_s'])} | {len(r.get('runs') or [])} | "
+                 f"{r['rtf']:.3g}× | {fmt_t(r['per_sample_s'])} | "
+                 f"{fmt_t(r.get('inputs_s'))} | {comp} | {r['max_gap_ft']:.3g} ft | "
+                 f"{r['max_force_lbf']:.3g} lbf | {r['min_transmission']:.6f} |")
+    return L
+
+
+def _closed_loop_sample_cost(cl: dict, n_s: int) -> list[str]:
+    """What one sample costs, and the runs accounted for."""
+    L: list[str] = []
+    rows, acct = [], []
+    rounds = None
+    for mode in ("interpreted", "compiled"):
+        r = cl.get(mode) or {}
+        b_ = r.get("bound") or {}
+        if b_.get("step_s") is None:
+            if b_.get("error"):
+                rows.append(f"| {mode} | failed: {b_['error'][:200]} |||||||||")
+            continue
+        rounds = b_.get("rounds")
+        calls, pc = b_["calls"], b_["per_call_s"]
+        rn, on = b_["rhs_name"], b_["outputs_name"]
+        other = [nm for nm in calls if nm not in (rn, on)]
+        rest = b_["rest_s"]
+        rest_txt = (fmt_t(rest) if rest >= 0 else
+                    f"≈ 0 (the calls timed alone come to {-rest / b_['step_s']:.0%} "
+                    "more than the step)")
+        rows.append(
+            f"| {mode} | {b_['n_steps']} | {fmt_t(b_['step_s'])} | "
+            + ", ".join(f"{nm} × {calls[nm]}" for nm in calls) + " | "
+            f"{fmt_t(pc.get(rn))} | {fmt_t(pc.get(on))} | "
+            + ", ".join(fmt_t(pc[nm]) for nm in other) + " | "
+            f"{fmt_t(b_['calls_s'])} | {rest_txt} | "
+            f"{fmt_t(b_['collect_per_sample_s'])} |")
+        if r.get("wall_s") is not None:
+            nf = b_["n_full"]
+            steps, coll = nf * b_["step_s"], (nf + 1) * b_["collect_per_sample_s"]
+            other_s = r["wall_s"] - b_["mapaccum_full_s"] - steps - coll
+            acct.append(f"| {mode} | {fmt_t(r['wall_s'])} | "
+                        f"{fmt_t(b_['mapaccum_full_s'])} | {fmt_t(steps)} | "
+                        f"{fmt_t(coll)} | {fmt_t(other_s) if other_s > 0 else '≈ 0'} |")
+    if rows:
+        L += ["", "**What one sample costs.**  The zero-order-hold step "
+              "`simulate_closed_loop` builds (`validate.NonlinearLoop.zoh_step`), mapped "
+              "over the "
+              "run's first N samples by the same `mapaccum`, against the functions it "
+              "calls — counted in the step's own algorithm — each timed alone on "
+              "(calls × N) points of the run through one `Function.map` (no Python in "
+              f"between); medians of {rounds} interleaved rounds.  The rest of the step is "
+              "CasADi's MX virtual machine: the controller's difference equation (dense "
+              "matrix products), the coil lags, the RK4 sums, the clamped times.  After "
+              "the run `collect` evaluates the outputs once more at every sample "
+              "(accelerations, gaps, transmission).", "",
+              "| plant functions | N | step (per sample) | calls per step | rhs per call "
+              "| outputs per call | stator interpolant per call | calls, total | rest of "
+              "the step | collection (per sample) |",
+              "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|", *rows]
+    if acct:
+        L += ["", f"The {cl['duration_s']:.0f}-s runs from these figures: building the "
+              f"`mapaccum` of {n_s} steps (timed on its own), the steps (N × the step), "
+              "the collection, and what remains (the inputs, converting the results to "
+              "NumPy, the loop's set-up):", "",
+              "| plant functions | wall | `mapaccum` construction | steps | collection "
+              "| rest |", "|---|---:|---:|---:|---:|---:|", *acct]
+    return L
+
+
+def _closed_loop_bound(cl: dict, h: float) -> list[str]:
+    """What bounds the closed-loop run."""
+    L: list[str] = []
+    rc = cl.get("compiled") or {}
+    bc = rc.get("bound") or {}
+    if rc.get("wall_s") and bc.get("step_s") is not None:
+        budget = TARGETS["closed_loop100_s"] / (100.0 / h)
+        rn, on = bc["rhs_name"], bc["outputs_name"]
+        nr, no = bc["calls"].get(rn, 0), bc["calls"].get(on, 0)
+        rhs_c, out_c = bc["per_call_s"].get(rn, 0.0), bc["per_call_s"].get(on, 0.0)
+        plant_c = nr * rhs_c + no * out_c
+        floor = plant_c + bc["collect_per_sample_s"]
+        nf = bc["n_full"]
+        L += ["", f"**What bounds it.**  2 s for 100 s is {fmt_t(budget)} per "
+              f"{h * 1e3:g}-ms sample, everything included; compiled, a sample costs "
+              f"{fmt_t(rc['per_sample_s'])}.  First, a fixed cost: CasADi's construction "
+              f"of the `mapaccum` of {nf} steps takes {fmt_t(bc['mapaccum_full_s'])} "
+              f"({bc['mapaccum_full_s'] / rc['wall_s']:.0%} of the run) against "
+              f"{fmt_t(bc['mapaccum_one_less_s'])} for {nf - 1} steps: the "
+              "construction's cost jumps when the step count reaches a power of ten (the "
+              "`mapaccum` is a tower of nested loops of at most `base` = 10 "
+              "iterations).  Then "
+              f"per sample: {nr} right-hand sides (RK4, {fmt_t(rhs_c)} each, "
+              f"{bc['rhs_instructions']} SX instructions) and {no} evaluation of the "
+              f"outputs (the measurements: {fmt_t(out_c)}, {bc['outputs_instructions']} "
+              "instructions — they include the accelerations, a right-hand side of their "
+              f"own) = {fmt_t(plant_c)} of the plant's C in the step's "
+              f"{fmt_t(bc['step_s'])}, and one more outputs evaluation in the collection "
+              f"({fmt_t(bc['collect_per_sample_s'])}): {fmt_t(floor)} per sample, "
+              f"{floor / budget:.1f}× the budget, before anything else.  A single compiled "
+              f"right-hand side ({fmt_t(rhs_c)}) is {rhs_c / budget:.0%} of the budget on "
+              "its own, so 100 s in 2 s is out of reach of any scheme that evaluates "
+              "this plant several times per 1-ms sample; the loop driver is not the "
+              f"problem (the rest of the step: {fmt_t(max(bc['rest_s'], 0.0))}).  Within "
+              "reach in `validate.py`: the `mapaccum` built for fewer steps (≤ 99999, or "
+              "10⁴ called in chunks) and the outputs `collect` needs returned by the step "
+              "(it evaluates them at the same state and time) would take the run to about "
+              f"{fmt_t(nf * (bc['step_s'] + 0.0) + bc['build_s'])}; below that it needs a "
+              "cheaper plant (see *Right-hand side*) or fewer right-hand sides per "
+              "sample.", ""]
+    else:
+        L.append("")
+    return L
+
+
+def _report_pending(R: dict) -> list[str]:
+    """The sections whose measurements are not available (yet)."""
+    cl, syn = R["closed_loop"], R["synthesis"]
+    L: list[str] = []
     pending = [(label, sec) for label, sec in
                (("100 s of closed-loop validation", cl), ("LMI vs Riccati synthesis time", syn))
                if sec["status"] != "ok"]
@@ -983,7 +1068,7 @@ def report(R: dict) -> str:
         for label, sec in pending:
             L.append(f"* {label}: {sec['why']}.")
         L.append("")
-    return "\n".join(L)
+    return L
 
 
 def _cl_cell(cl: dict, mode: str) -> str:

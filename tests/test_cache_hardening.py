@@ -139,7 +139,7 @@ WORKER = textwrap.dedent("""
     import json, os, sys, time, warnings
     import numpy as np, casadi as ca
     warnings.simplefilter("ignore")
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
     from aris_ctrl.mechanics.plant_cache import load_or_build
     from aris_ctrl.numerics import codegen
     cache, model_file, go = sys.argv[1], sys.argv[2], sys.argv[3]

@@ -35,7 +35,7 @@ def _sha(p: Path) -> str:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, nominal_plant):
-    from aris_ctrl.io.gains import run_design
+    from aris_ctrl.design.job import run_design
 
     mp = pytest.MonkeyPatch()
     out = {}

@@ -107,7 +107,7 @@ def _check(load, path: Path) -> None:
 
 # --------------------------------------------------------------------------- the loaders
 def _load_model(path):
-    from aris_ctrl.model.data import load_model
+    from aris_ctrl.model.reader import load_model
 
     return load_model(path)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aris_ctrl.design.plant import MICRO_G
+from aris_ctrl.conventions import MICRO_G
 from aris_ctrl.design.requirements import check_requirement, iss_requirement
 from aris_ctrl.design.stator_record import MIN_DURATION_S, StatorFileError, load_stator_record
 

@@ -5,7 +5,7 @@
   plant's Functions run as compiled C when a C compiler exists (:mod:`aris_ctrl.numerics.codegen`;
   compiled once per model, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
 * **Closure**: the state is the flotor pose and twist; the 48 angles come from each
-  linkage's closed-form inverse kinematics (:func:`~aris_ctrl.mechanics.plant.chain_inverse`),
+  linkage's closed-form inverse kinematics (:func:`~aris_ctrl.mechanics.linkage.chain_inverse`),
   so every
   chain closes by construction (coordinate partitioning with exact projection).  The
   reported closure error is the forward-kinematics residual of every chain at every output
@@ -31,7 +31,9 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from ..conventions import DIST_POINT, DISTURBANCE_NAMES, STATE_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, FullExtensionError
+from ..files import atomic_path
 from ..mechanics.plant import ArisPlant, TruthModel
 from .compiled import compiled_plant
 
@@ -197,8 +199,7 @@ class SimulationResult:
         """Write the series to CSV (written whole: a temporary file, then renamed)."""
         path = Path(path)
         cols = {"t": self.t}
-        for i, n in enumerate(("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz",
-                               "wx", "wy", "wz")):
+        for i, n in enumerate(STATE_NAMES):
             cols[n] = self.x[:, i]
         for i, n in enumerate(("xS", "yS", "zS")):
             cols[n] = self.position_S[:, i]
@@ -211,13 +212,11 @@ class SimulationResult:
             cols["closure"] = self.closure
         for k, v in (extra or {}).items():
             cols[k] = v
-        tmp = path.with_name(path.name + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(cols)
             for row in zip(*cols.values(), strict=True):
                 w.writerow([f"{v:.12g}" for v in row])
-        tmp.replace(path)
         return path
 
 
@@ -230,7 +229,7 @@ def initial_state(r=(0, 0, 0), theta=(0, 0, 0), v=(0, 0, 0), w=(0, 0, 0)) -> np.
 #: CVODES settings: Adams with functional iteration — the rigid-body dynamics are not stiff
 #: (the linkages add no degrees of freedom), and no Jacobian has to be generated, so an
 #: integrator is created in milliseconds.
-_DEFAULT_OPTS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 20000,
+INTEGRATOR_OPTIONS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 20000,
                  "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
 
 
@@ -246,14 +245,56 @@ def _make_integrator(rhs_of, n_p, n_out, key_cache, key, opts):
     ode = P[1] * rhs_of(x, t, P[2:])
     grid = [k / n_out for k in range(1, n_out + 1)]
     F = ca.integrator(f"sim{len(key_cache)}", "cvodes", {"x": x, "t": s, "p": P, "ode": ode},
-                      0.0, grid, {**_DEFAULT_OPTS, **opts})
+                      0.0, grid, {**INTEGRATOR_OPTIONS, **opts})
     key_cache[key] = F
     return F
 
 
+def _integrator_factory(plant: ArisPlant, names, inputs, n_p: int, transmission_limit: float,
+                        opts: dict):
+    """``integ(n_out)``: the (cached) integrator of the guarded ODE for these inputs — ẋ is
+    frozen past half the transmission limit, so no step goes through a singular pose."""
+    sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
+                            for k, v in (inputs or {}).items()))
+    _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
+
+    def rhs_of(x, t, P):
+        w, _ = _inputs_expr(names, inputs, t)
+        xdot = plant.rhs(x, w, *plant.split_parameters(P))
+        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+        return ca.if_else(tau > 0.5 * transmission_limit, xdot, ca.MX.zeros(12))
+
+    cache = plant.info.setdefault("_integrators", {})
+
+    def integ(n_out):
+        return _make_integrator(rhs_of, n_p, n_out, cache,
+                                (sig_spec, n_out, transmission_limit,
+                                 tuple(sorted(opts.items()))), opts)
+
+    return integ
+
+
+def _chunk_end(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
+    """End index of the next chunk from ``i``: at most ``chunk`` uniformly spaced outputs,
+    not straddling a signal breakpoint."""
+    N = len(t_grid)
+    j = min(N - 1, i + chunk)
+    dt0 = t_grid[i + 1] - t_grid[i]
+    jj = i + 1
+    while jj < j and abs((t_grid[jj + 1] - t_grid[jj]) - dt0) <= 1e-9 * max(1.0, dt0):
+        jj += 1
+    j = jj
+    inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
+    if inside:
+        j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
+        if t_grid[j] > min(inside) and j > i + 1:
+            j -= 1
+    return j
+
+
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
-             transmission_limit: float = 0.05, on_full_extension: str = "stop",
+             transmission_limit: float = TRANSMISSION_LIMIT, on_full_extension: str = "stop",
              chunk: int = 2000, integrator_options: dict | None = None) -> SimulationResult:
     """Simulate the nonlinear ARIS model.
 
@@ -290,25 +331,8 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     plant = compiled_plant(plant)  # C when a compiler exists (ARIS_CTRL_COMPILE=0: never)
     names = plant.input_names
     p_num = plant.parameters(stiffness, damping, dist_point, dist_frame)
-    sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
-                            for k, v in (inputs or {}).items()))
-    _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
-
-    def rhs_of(x, t, P):
-        w, _ = _inputs_expr(names, inputs, t)
-        xdot = plant.rhs(x, w, *plant.split_parameters(P))
-        # frozen (ẋ = 0) past half the limit: never integrate through a singular pose
-        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
-        return ca.if_else(tau > 0.5 * transmission_limit, xdot, ca.MX.zeros(12))
-
-    cache = plant.info.setdefault("_integrators", {})
-    opts = integrator_options or {}
-
-    def integ(n_out):
-        return _make_integrator(rhs_of, len(p_num), n_out, cache,
-                                (sig_spec, n_out, transmission_limit,
-                                 tuple(sorted(opts.items()))), opts)
-
+    integ = _integrator_factory(plant, names, inputs, len(p_num), transmission_limit,
+                                integrator_options or {})
     xs = [x0]
     event = None
     breaks = set()
@@ -322,18 +346,7 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
         raise FullExtensionError(f"initial state is at full extension of actuator "
                                  f"{int(np.argmin(np.abs(tau0))) + 1}")
     while i < N - 1:
-        # a chunk of uniformly spaced outputs that does not straddle a signal breakpoint
-        j = min(N - 1, i + chunk)
-        dt0 = t_grid[i + 1] - t_grid[i]
-        jj = i + 1
-        while jj < j and abs((t_grid[jj + 1] - t_grid[jj]) - dt0) <= 1e-9 * max(1.0, dt0):
-            jj += 1
-        j = jj
-        inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
-        if inside:
-            j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
-            if t_grid[j] > min(inside) and j > i + 1:
-                j -= 1
+        j = _chunk_end(t_grid, i, chunk, breaks)
         n = j - i
         try:
             out = integ(n)(x0=xs[-1], p=np.r_[t_grid[i], t_grid[j] - t_grid[i], p_num])
@@ -443,16 +456,15 @@ def simulate_truth(truth: TruthModel, t_grid, inputs: dict | None = None, x0=Non
     """Simulate the truth model (the free rack) on the same grid and inputs."""
     t_grid = np.asarray(t_grid, float)
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float)
-    names = ("fd_x", "fd_y", "fd_z", "td_x", "td_y", "td_z",
-             "as_x", "as_y", "as_z", "als_x", "als_y", "als_z")
+    names = DISTURBANCE_NAMES
     inputs = {k: v for k, v in (inputs or {}).items() if not k.startswith("f_act")}
-    rd = np.array([0.5, 0.5, 0.5]) if dist_point is None else np.asarray(dist_point, float)
+    rd = np.array(DIST_POINT) if dist_point is None else np.asarray(dist_point, float)
     x = ca.MX.sym("x", 12)
     t = ca.MX.sym("t")
     w, _ = _inputs_expr(names, inputs, t)
     ode = truth.rhs(x, w, rd, 1.0 if dist_frame == "stator" else 0.0)
     F = ca.integrator("truth", "cvodes", {"x": x, "t": t, "ode": ode}, float(t_grid[0]),
-                      [float(v) for v in t_grid[1:]], _DEFAULT_OPTS)
+                      [float(v) for v in t_grid[1:]], INTEGRATOR_OPTIONS)
     X = np.hstack([x0.reshape(-1, 1), np.array(F(x0=x0)["xf"])]).T
     wfun = ca.Function("w", [t], [w])
     W = np.array(wfun.map(len(t_grid))(t_grid.reshape(1, -1))).T

@@ -45,8 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..conventions import MICRO_G
 from ..errors import ArisError
-from .plant import MICRO_G
 
 __all__ = ["StatorFileError", "StatorRecord", "load_stator_record", "UNITS",
            "MIN_DURATION_S", "MAX_GAP_SAMPLES"]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aris_ctrl.design.plant import MICRO_G
+from aris_ctrl.conventions import MICRO_G
 from aris_ctrl.design.requirements import iss_like_stator_acceleration
 
 RATE_HZ = 200.0
