@@ -82,9 +82,19 @@ def warn(message: str) -> None:
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line on stderr,
+    ``aris-design SUBCOMMAND: error: argument --NAME: what was expected (see … --help)``,
+    and exit code 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every module of :data:`SUBCOMMANDS` registered."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog=PROG,
         description="Kane's-method models and controller design for NASA's Active Rack "
                     "Isolation System (ARIS).",
@@ -92,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                f"Run '{PROG} COMMAND --help' for a command's options.",
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands",
+                                       parser_class=OneLineParser)
     subparsers.required = True
     for name in SUBCOMMANDS:
         module = importlib.import_module(f"{__name__}.{name}")
@@ -205,18 +216,37 @@ def _run(argv) -> int:
     except SystemExit as exc:  # --help, --version, or a usage error (argparse prints it)
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None
                                                            else EXIT_BAD_INPUT)
-    try:
-        code = args.func(args)
-    except ArisError as exc:
-        error(str(exc))
-        return _exit_code(exc)
-    except BrokenPipeError:  # e.g. `aris-design info --json | head`: stop quietly
+    from . import interrupt
+
+    with interrupt.handled_signals():
         try:
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        except (OSError, ValueError, AttributeError):
-            pass
-        return EXIT_OK
-    except KeyboardInterrupt:
-        error("interrupted")
-        return 130
+            code = args.func(args)
+        except KeyboardInterrupt:
+            return _interrupted()
+        except ArisError as exc:
+            if interrupt.received():  # a signal inside compiled code, reported as a failure
+                return _interrupted()
+            error(str(exc))
+            return _exit_code(exc)
+        except BrokenPipeError:  # e.g. `aris-design info --json | head`: stop quietly
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            except (OSError, ValueError, AttributeError):
+                pass
+            return EXIT_OK
+        except Exception:
+            if interrupt.received():
+                return _interrupted()
+            raise
     return EXIT_OK if code is None else int(code)
+
+
+def _interrupted() -> int:
+    """Report an interrupt (what was kept) and return 130 (SIGINT) or 143 (SIGTERM)."""
+    import signal
+
+    from . import interrupt
+
+    signum = interrupt.received() or signal.SIGINT
+    error(f"interrupted by {signal.Signals(signum).name}; {interrupt.kept_message()}")
+    return interrupt.exit_code(signum)

@@ -16,7 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error
+from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error, interrupt
+from .checks import input_file, output_folder, writable_folder_problem
 from .progress import Progress
 
 __all__ = ["register"]
@@ -26,11 +27,12 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "design", help="the main job: synthesise, validate on the nonlinear plant, write gains",
         description=__doc__.split("\n\n")[1])
-    p.add_argument("design", metavar="DESIGN.toml", help="design file (e.g. "
-                   "designs/hinf_default.toml)")
-    p.add_argument("--out", default=None, help="gain-file folder (default: designs/out "
-                   "beside the design file)")
-    p.add_argument("--report", default=None, help="report folder (default: OUT/NAME_report)")
+    p.add_argument("design", metavar="DESIGN.toml", type=_design_file,
+                   help="design file (e.g. designs/hinf_default.toml)")
+    p.add_argument("--out", default=None, type=output_folder,
+                   help="gain-file folder (default: designs/out beside the design file)")
+    p.add_argument("--report", default=None, type=output_folder,
+                   help="report folder (default: OUT/NAME_report)")
     p.add_argument("--no-validate", action="store_true",
                    help="skip the nonlinear closed-loop validation")
     _common(p)
@@ -40,7 +42,11 @@ def register(subparsers) -> None:
         "validate", help="run a design and its nonlinear validation without writing files",
         description="Synthesise and validate DESIGN.toml on the nonlinear plant into a "
                     "temporary folder; print the figures of merit; exit 1 when a check fails.")
-    v.add_argument("design", metavar="DESIGN.toml")
+    v.add_argument("design", metavar="DESIGN.toml", type=_design_file)
+    v.add_argument("--stator", metavar="FILE", default=None, type=_stator_file,
+                   help="a measured station acceleration record (CSV: time and x, y, z "
+                        "columns, unit g, µg, m/s² or ft/s²; SAMS/PIMS layout) for the "
+                        "broadband run, instead of the design's ISS-like spectrum")
     v.add_argument("--quiet", action="store_true", help="no progress messages")
     v.set_defaults(func=run_validate_cmd)
 
@@ -48,10 +54,32 @@ def register(subparsers) -> None:
         "report", help="rewrite a design's report from its gain file (NAME.json)",
         description="Write summary.md and merits.json for an earlier design from the "
                     "provenance stored in its gain file NAME.json.")
-    r.add_argument("gains", metavar="NAME.json")
-    r.add_argument("--out", required=True, help="report folder")
+    r.add_argument("gains", metavar="NAME.json", type=input_file((".json",), "gain file"))
+    r.add_argument("--out", required=True, type=output_folder, help="report folder")
     r.add_argument("--force", action="store_true", help="overwrite an existing folder")
     r.set_defaults(func=run_report_cmd)
+
+
+_design_file = input_file((".toml",), "design file")
+
+
+def _stator_file(text: str):
+    """argparse type: a station acceleration record that reads (checked whole, now)."""
+    import argparse
+
+    from ..design.stator_record import StatorFileError, load_stator_record
+
+    path = input_file((".csv", ".txt", ".dat"), "station acceleration record (CSV)")(text)
+    try:
+        load_stator_record(path)
+    except StatorFileError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return path
+
+
+def _bad_argument(name: str, problem: str) -> int:
+    error(f"argument {name}: {problem}")
+    return EXIT_BAD_INPUT
 
 
 def _common(p):
@@ -59,24 +87,32 @@ def _common(p):
     p.add_argument("--quiet", action="store_true", help="no progress messages")
 
 
-def _job(design, out_dir, force, validate, quiet):
+def _job(design, out_dir, force, validate, quiet, stator=None):
     """run_design with the model from the cache; a numerical failure becomes an ArisError
     (exit 1, no traceback)."""
     from ..errors import ArisError
 
     try:
-        return _run_job(design, out_dir, force, validate, quiet)
+        return _run_job(design, out_dir, force, validate, quiet, stator)
     except RuntimeError as exc:  # CasADi integrator or solver failures
         last = str(exc).strip().splitlines()[-1]
         raise ArisError(f"{design}: the design job failed numerically: {last}") from exc
 
 
-def _run_job(design, out_dir, force, validate, quiet):
+def _run_job(design, out_dir, force, validate, quiet, stator=None):
     from ..design.job import run_design
     from ..design.spec import design_model, load_design
     from ..mechanics.plant_cache import load_or_build
 
     spec = load_design(design)
+    if stator is not None:  # the broadband run on the record, over its whole length
+        import dataclasses
+
+        from ..design.stator_record import load_stator_record
+
+        record = load_stator_record(stator)
+        spec = dataclasses.replace(spec, validation=dataclasses.replace(
+            spec.validation, spectrum=str(stator), duration_s=record.duration_s))
     do_val = spec.validation.enabled if validate is None else validate
     n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
     prog = Progress(quiet, 2 + n_val)
@@ -91,7 +127,7 @@ def _run_job(design, out_dir, force, validate, quiet):
         plant = load_or_build(model)
         prog.done()
         prog.step("synthesis" + (", then the nonlinear validation" if do_val else ""))
-        rep = run_design(design, out_dir, force=force, validate=validate, plant=plant,
+        rep = run_design(spec, out_dir, force=force, validate=validate, plant=plant,
                          progress=advance)
         prog.step("synthesis and gain files")
         prog.done()
@@ -125,6 +161,7 @@ def _print_merits(merits: dict) -> None:
 
 
 def run_design_cmd(args) -> int:
+    from ..design.job import output_paths
     from ..io.gains import GainFileExistsError
     from ..report.report import ReportExistsError, failed_checks, write_report
 
@@ -135,8 +172,20 @@ def run_design_cmd(args) -> int:
         spec = load_design(args.design)
         out = out or spec.path.parent / "out"
         report_dir = Path(args.report) if args.report else out / f"{spec.name}_report"
+        # every output checked before the model is built (not after a minute of work)
+        for name, folder in (("--out", out), ("--report", report_dir.parent)):
+            problem = writable_folder_problem(folder)
+            if problem:
+                return _bad_argument(name, f"{problem} (expected a folder that can be "
+                                           "created and written)")
+        targets = output_paths(out, spec.name)
+        existing = [str(t) for t in targets if t.exists()]
+        if existing and not args.force:
+            return _bad_argument("--out", f"gain file(s) exist: {', '.join(existing)} "
+                                          "(use --force to overwrite)")
         if report_dir.exists() and not args.force:
             raise ReportExistsError(f"{report_dir} exists (use --force to overwrite)")
+        interrupt.expect(*targets, report_dir)
         rep = _job(args.design, out, args.force, False if args.no_validate else None,
                    args.quiet)
         write_report(rep, report_dir, force=args.force)
@@ -156,7 +205,7 @@ def run_validate_cmd(args) -> int:
     from ..report.report import failed_checks
 
     with tempfile.TemporaryDirectory() as tmp:
-        rep = _job(args.design, tmp, True, True, args.quiet)
+        rep = _job(args.design, tmp, True, True, args.quiet, stator=args.stator)
     merits = rep.figures_of_merit()
     _print_merits(merits)
     return EXIT_FAILED if failed_checks(merits) else EXIT_OK

@@ -18,6 +18,7 @@ from . import (
     model_from_args,
     stiffness_value,
 )
+from .checks import output_file
 
 __all__ = ["register", "run", "add_linear_model_arguments", "load_for_linearization",
            "parse_load", "stiffness_or_variant"]
@@ -89,7 +90,8 @@ def register(subparsers) -> None:
                     "(stator acceleration, H axes). Outputs: pose, accelerometer heads, coil "
                     "gaps, actuator 1's angles (--all-angles: all 48).")
     add_linear_model_arguments(p)
-    p.add_argument("--out", required=True, metavar="FILE.mat|FILE.npz", help="output file")
+    p.add_argument("--out", required=True, metavar="FILE.mat|FILE.npz",
+                   type=output_file((".mat", ".npz"), "linear-model file"), help="output file")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.add_argument("--coordinates", choices=("pose", "joint"), default="pose",
                    help="state set (default: pose)")

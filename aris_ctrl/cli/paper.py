@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from . import EXIT_BAD_INPUT, EXIT_OK, add_model_option, error
+from .checks import one_of, output_folder
+
+#: The figures ``paper`` can make (checked before any model is built).
+FIGURES = [f"fig{k}" for k in range(1, 10)]
 
 __all__ = ["register", "run"]
 
@@ -14,8 +18,9 @@ def register(subparsers) -> None:
                     "linear models. Each figure writes NAME.png and NAME.csv; the CSV's "
                     "header lines give the figures of merit beside the reference's values. "
                     "With no names, every available figure.")
-    p.add_argument("figures", nargs="*", metavar="FIG", help="fig1 … fig9 (default: all)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("figures", nargs="*", metavar="FIG", type=one_of(FIGURES, "figure"),
+                   help="fig1 … fig9 (default: all)")
+    p.add_argument("--out", required=True, type=output_folder, help="output folder")
     add_model_option(p)
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.set_defaults(func=run)

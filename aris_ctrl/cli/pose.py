@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import EXIT_BAD_INPUT, EXIT_OK, add_model_arguments, error, model_from_args
+from .checks import integer, number, output_file
 
 __all__ = ["register", "run"]
 
@@ -25,19 +26,21 @@ def register(subparsers) -> None:
                     "solve the pose and the other linkages. An unreachable pose is an error "
                     "(exit 2) naming the linkages and how far they fall short.")
     add_model_arguments(p)
-    p.add_argument("--translate", nargs=3, type=float, metavar=("X", "Y", "Z"),
+    p.add_argument("--translate", nargs=3, type=number(unit="ft"), metavar=("X", "Y", "Z"),
                    default=(0.0, 0.0, 0.0),
                    help="mass-centre displacement from home, ft, in the rack's home axes")
-    p.add_argument("--rotate", nargs=3, type=float, metavar=("R", "P", "Y"),
+    p.add_argument("--rotate", nargs=3, type=number(unit="rad (deg with --degrees)"),
+                   metavar=("R", "P", "Y"),
                    default=(0.0, 0.0, 0.0),
                    help="roll, pitch, yaw: body 1-2-3 angles from the home frame (rad)")
     p.add_argument("--degrees", action="store_true", help="--rotate is in degrees")
-    p.add_argument("--from-actuator", nargs=6, type=float, metavar="Q", default=None,
+    p.add_argument("--from-actuator", nargs=6, type=number(unit="rad"), metavar="Q", default=None,
                    help="instead of a pose: the six angles of --actuator (rad, Q1…Q6 "
                         "order: cross flexure, upper stinger 1, 3, lower stinger 3, 2, 1)")
-    p.add_argument("--actuator", type=int, default=1,
+    p.add_argument("--actuator", type=integer(1), default=1,
                    help="the linkage whose angles --from-actuator gives (default 1)")
     p.add_argument("--view", metavar="PNG", default=None,
+                   type=output_file((".png",), "PNG file"),
                    help="also draw the configuration (3-D view and a close-up of the "
                         "linkage nearest its limit)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --view file")
@@ -53,10 +56,11 @@ def run(args) -> int:
         return EXIT_BAD_INPUT
     model = model_from_args(args)
     kin = Kinematics(model)
+    if not 1 <= args.actuator <= kin.n_act:
+        error(f"argument --actuator: expected an actuator 1…{kin.n_act} of the model, got "
+              f"{args.actuator}")
+        return EXIT_BAD_INPUT
     if args.from_actuator is not None:
-        if not 1 <= args.actuator <= kin.n_act:
-            error(f"--actuator must be 1…{kin.n_act}")
-            return EXIT_BAD_INPUT
         sol = kin.from_actuator(args.from_actuator, args.actuator)
     else:
         rot = np.radians(args.rotate) if args.degrees else np.asarray(args.rotate, float)

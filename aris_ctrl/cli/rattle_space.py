@@ -12,6 +12,7 @@ import numpy as np
 
 from ..conventions import TRANSMISSION_LIMIT
 from . import EXIT_BAD_INPUT, EXIT_OK, add_model_arguments, error, model_from_args
+from .checks import integer, output_file
 
 __all__ = ["register", "run"]
 
@@ -44,8 +45,10 @@ def register(subparsers) -> None:
                    help=f"transmission limit (default {TRANSMISSION_LIMIT:g}, the simulator's; "
                    "--threshold is the old spelling)")
     p.add_argument("--plot", metavar="PNG", default=None,
+                   type=output_file((".png",), "PNG file"),
                    help="draw the per-axis limits and the translational workspace boundary")
-    p.add_argument("--rays", nargs=2, type=int, metavar=("N_EL", "N_AZ"), default=(19, 36),
+    p.add_argument("--rays", nargs=2, type=integer(2, 1000), metavar=("N_EL", "N_AZ"),
+                   default=(19, 36),
                    help="elevation × azimuth rays of the workspace boundary (default 19 36)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     p.add_argument("--json", action="store_true", help="print the limits as JSON")

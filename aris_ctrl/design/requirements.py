@@ -159,7 +159,9 @@ def iss_like_stator_acceleration(t, factor: float = 10.0, seed: int = 1,
 
 def load_stator_series(path, t) -> np.ndarray:
     """A tabulated stator acceleration (CSV with header ``t, as_x … als_z`` — missing
-    columns are zero — or NPZ with ``t`` and ``a`` (N × 6)), interpolated onto ``t``."""
+    columns are zero — or NPZ with ``t`` and ``a`` (N × 6)), interpolated onto ``t``; or a
+    measured station record with units (:mod:`aris_ctrl.design.stator_record`), resampled
+    onto ``t``."""
     path = Path(path)
     names = STATOR_INPUT_NAMES
     if path.suffix == ".npz":
@@ -168,7 +170,11 @@ def load_stator_series(path, t) -> np.ndarray:
     else:
         with path.open() as fh:
             rows = list(csv.reader(fh))
-        head = [h.strip() for h in rows[0]]
+        head = [h.strip() for h in rows[0]] if rows else []
+        if not set(head) & set(names):  # a measured record (SAMS/PIMS layout, with units)
+            from .stator_record import load_stator_record
+
+            return load_stator_record(path).on_grid(t)
         if "t" not in head:
             raise ArisError(f"{path}: a stator series needs a 't' column")
         data = np.array([[float(v) for v in r] for r in rows[1:] if r], float)
