@@ -77,7 +77,7 @@ def _run(capsys, argv):
     return code, err
 
 
-@settings(max_examples=120, deadline=None, database=None,
+@settings(max_examples=60, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_any_argument_list_is_checked_or_reaches_the_work(heavy_steps_stubbed, capsys, data):

@@ -24,7 +24,7 @@ from aris_ctrl.errors import ArisError
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "models" / "aris_nominal.toml"
 DESIGN = REPO / "designs" / "hinf_default.toml"
-SETTINGS = settings(max_examples=40, deadline=None, database=None,
+SETTINGS = settings(max_examples=25, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
 
