@@ -149,3 +149,13 @@ def test_a_binary_file_and_a_run_longer_than_the_record(tmp_path):
     rec = load_stator_record(EXAMPLE)
     with pytest.raises(StatorFileError, match=r"the record is 12 s long; the run needs 20 s"):
         rec.on_grid(np.arange(20001) / 1000.0)
+
+
+def test_the_validation_reads_a_measured_record_where_it_reads_a_spectrum_file():
+    """``validate --stator FILE`` sets the design's ``[validation] spectrum`` to the file:
+    the broadband run's input reader must hand back the record, resampled."""
+    from aris_ctrl.design.requirements import load_stator_series
+
+    t = np.arange(12001) / 1000.0
+    np.testing.assert_array_equal(load_stator_series(EXAMPLE, t),
+                                  load_stator_record(EXAMPLE).on_grid(t))
