@@ -26,7 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 DESIGN = REPO / "designs" / "hinf_default.toml"
 EPOCH = "1700000000"  # 2023-11-14T22:13:20Z
 FILES = ("hinf_default.npz", "hinf_default.mat", "hinf_default.json",
-         "hinf_default_plant.npz", "hinf_default_plant.mat")
+         "hinf_default_plant.npz", "hinf_default_plant.mat",
+         "hinf_default_loop.npz", "hinf_default_loop.mat")
 
 
 def _sha(p: Path) -> str:

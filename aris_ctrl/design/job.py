@@ -25,9 +25,10 @@ from ..mechanics.plant import build_plant
 from . import synthesis as syn
 from .loop import discretize, stability_margins
 from .methods import method_options, output_feedback_methods
+from .plant import write_matrices
 from .spec import DesignSpec, design_model, design_plant, load_design
 
-__all__ = ["DesignReport", "run_design", "output_paths"]
+__all__ = ["DesignReport", "run_design", "output_paths", "write_loop_files"]
 
 
 @dataclass
@@ -148,6 +149,7 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
                                     strip_volatile(_provenance(report, model)), force=force)
     report.files += dp.export(out_dir / f"{spec.name}_plant", controller=res.controller,
                               result=res.summary())
+    report.files += write_loop_files(out_dir, spec.name, dp)
     times["total"] = time.perf_counter() - t0
     return report
 
@@ -228,11 +230,13 @@ def _validate(report: DesignReport, plant, model, progress) -> None:
 
 def output_paths(out_dir, name: str) -> list[Path]:
     """Every file the job writes in ``out_dir``: the gain files
-    (:func:`~aris_ctrl.io.gains.gain_file_paths`) and the generalized plant beside them,
+    (:func:`~aris_ctrl.io.gains.gain_file_paths`), the generalized plant beside them,
     ``NAME_plant.npz`` and ``NAME_plant.mat`` (:meth:`DesignPlant.export
-    <aris_ctrl.design.plant.DesignPlant.export>`, with the synthesised controller)."""
+    <aris_ctrl.design.plant.DesignPlant.export>`, with the synthesised controller), and the
+    judged open loop ``NAME_loop.{npz,mat}`` (:func:`write_loop_files`)."""
     return [*gain_file_paths(out_dir, name),
-            *(Path(out_dir) / f"{name}_plant{s}" for s in (".npz", ".mat"))]
+            *(Path(out_dir) / f"{name}_{kind}{s}" for kind in ("plant", "loop")
+              for s in (".npz", ".mat"))]
 
 
 def _provenance(report: DesignReport, model) -> dict:
@@ -242,7 +246,8 @@ def _provenance(report: DesignReport, model) -> dict:
             "design_sha256": spec.sha256,
             "model_file": stable_path(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "method": spec.method,
-            "gamma_claimed": res.gamma, "norm_achieved": res.norm, "norm_type": res.norm_type,
+            "gamma_claimed": res.gamma, "gamma_optimal": res.solver.get("gamma_optimal"),
+            "norm_achieved": res.norm, "norm_type": res.norm_type,
             "hinf_achieved": res.hinf, "sample_rate_hz": spec.sample_rate_hz,
             "discretization": spec.discretization, "margins": report.margins,
             "transmissibility_linear_db": report.transmissibility, "versions": versions(),
@@ -254,3 +259,35 @@ def _provenance(report: DesignReport, model) -> dict:
     if report.requirement is not None:
         prov["requirement"] = report.requirement.summary()
     return prov
+
+
+def write_loop_files(out_dir, name: str, dp) -> list[Path]:
+    """Write the physical open loop the design was judged on — coil commands (A) →
+    measurements (heads ft/s², gaps ft), coil lags included — as ``NAME_loop.npz`` and
+    ``NAME_loop.mat`` (``A, B, C, D``, ``dt = 0``: continuous, ``input_names``,
+    ``output_names``, ``state_names``), so that any tool can recompute the margins with the
+    gain file's controller (``u = K y``; ``L_in = −K G``).
+
+    Parameters
+    ----------
+    out_dir : path
+        The gain files' folder.
+    name : str
+        The design's name.
+    dp : DesignPlant
+        The design plant whose :meth:`~aris_ctrl.design.plant.DesignPlant.analysis_plant`
+        is written.
+
+    Returns
+    -------
+    list of Path
+    """
+    G = dp.analysis_plant()
+    G = G[list(dp.measurement_names), list(dp.command_names)]
+    data = {"A": np.asarray(G.A), "B": np.asarray(G.B), "C": np.asarray(G.C),
+            "D": np.asarray(G.D), "dt": 0.0,
+            "input_names": np.array(list(G.input_labels), dtype=object),
+            "output_names": np.array(list(G.output_labels), dtype=object),
+            "state_names": np.array(list(G.state_labels), dtype=object)}
+    out_dir = Path(out_dir)
+    return [write_matrices(out_dir / f"{name}_loop{s}", data) for s in (".npz", ".mat")]

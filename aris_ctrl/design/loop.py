@@ -20,29 +20,33 @@ import numpy as np
 
 from ..conventions import STATOR_INPUT_NAMES
 from .plant import ACC_NAMES, DesignPlant
+from .scaling import balanced
 
 __all__ = ["hinf_norm", "h2_norm", "discretize", "stability_margins", "closed_loop_matrices"]
 
 
 def hinf_norm(sys: ct.StateSpace, tol: float = 1e-8) -> float:
-    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance."""
+    """H∞ norm (``inf`` when unstable), slycot ab13dd with a tight tolerance, on the
+    balanced realisation (:func:`aris_ctrl.design.scaling.balanced`)."""
     if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
         return math.inf
     if sys.nstates == 0:
         return float(np.linalg.norm(sys.D, 2))
-    return float(ct.system_norm(sys, p="inf", tol=tol, print_warning=False))
+    return float(ct.system_norm(balanced(sys), p="inf", tol=tol, print_warning=False))
 
 
 def h2_norm(sys: ct.StateSpace) -> float:
-    """H2 norm (``inf`` when unstable or with a direct feedthrough)."""
+    """H2 norm (``inf`` when unstable or with a direct feedthrough): slycot ab13bd on the
+    balanced realisation.  (A controllability-Gramian Lyapunov solve on the raw ARIS closed
+    loop, eigenvector condition 6e16, was 0.7 % off; balanced, the Gramian, the observability
+    Gramian and ab13bd agree to 1e-7.)"""
     if np.any(sys.D != 0):
         return math.inf
-    if sys.nstates and np.max(np.linalg.eigvals(sys.A).real) >= 0:
+    if sys.nstates == 0:
+        return 0.0
+    if np.max(np.linalg.eigvals(sys.A).real) >= 0:
         return math.inf
-    import scipy.linalg
-
-    Wc = scipy.linalg.solve_continuous_lyapunov(sys.A, -sys.B @ sys.B.T)
-    return float(np.sqrt(max(np.trace(sys.C @ Wc @ sys.C.T), 0.0)))
+    return float(ct.system_norm(balanced(sys), p=2))
 
 
 def discretize(K: ct.StateSpace, dt: float, method: str = "tustin") -> ct.StateSpace:

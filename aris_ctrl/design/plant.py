@@ -90,6 +90,8 @@ __all__ = [
     "DesignPlant",
     "build_design_plant",
     "acceleration_weight",
+    "with_acceleration_outputs",
+    "write_matrices",
     "load_design_plant",
     "ACC_NAMES",
 ]
@@ -245,7 +247,7 @@ def _static(D, inputs, outputs, name):
                  inputs=list(inputs), outputs=list(outputs), name=name, dt=0)
 
 
-def _with_acceleration_outputs(G: ct.StateSpace) -> ct.StateSpace:
+def with_acceleration_outputs(G: ct.StateSpace) -> ct.StateSpace:
     """Append the flotor's absolute acceleration (6) to a linear ARIS model's outputs."""
     names = list(G.input_labels)
     if list(G.state_labels[6:12]) != ["vx", "vy", "vz", "wx", "wy", "wz"]:
@@ -424,7 +426,7 @@ class DesignPlant:
         for suf in suffixes:
             target = path.with_name(path.stem + suf) if path.suffix in (
                 ".npz", ".mat") else path.with_name(path.name + suf)
-            out.append(_write_matrices(target, data))
+            out.append(write_matrices(target, data))
         return out
 
     def describe(self) -> dict:
@@ -436,7 +438,10 @@ class DesignPlant:
                 **self.info}
 
 
-def _write_matrices(target: Path, data: dict) -> Path:
+def write_matrices(target: Path, data: dict) -> Path:
+    """Write ``data`` (arrays; name lists as object arrays) to ``target`` (.npz or .mat),
+    whole: a temporary file, then a rename; reproducible under ``SOURCE_DATE_EPOCH``
+    (:mod:`aris_ctrl.io.reproducible`), name lists as cell arrays of strings in ``.mat``."""
     with atomic_path(target) as tmp, tmp.open("wb") as fh:
         if target.suffix == ".npz":
             write_npz(fh, {k: (np.array(v, dtype=str) if isinstance(v, np.ndarray)
@@ -664,7 +669,7 @@ def build_design_plant(linear: ct.StateSpace, model, actuators: ActuatorData | N
         raise ArisError("the design plant needs at least two accelerometer heads (three "
                         "non-collinear for all six axes) in the model file")
     sensors = _sensor_data(sensors, heads)
-    G = _with_acceleration_outputs(linear)
+    G = with_acceleration_outputs(linear)
     S_y, meas, y_names, n_names, sens = _sensor_fusion(G, heads, sensors, n)
     S_f, S_u, u_names, w_du, lag, extra = _actuation(G, actuators, weights, delay, n)
     d_scale, w_st, w_dir, dist = _disturbance_inputs(disturbance)
