@@ -181,8 +181,10 @@ def run_design_cmd(args) -> int:
         targets = output_paths(out, spec.name)
         existing = [str(t) for t in targets if t.exists()]
         if existing and not args.force:
-            return _bad_argument("--out", f"gain file(s) exist: {', '.join(existing)} "
-                                          "(use --force to overwrite)")
+            more = f" (and {len(existing) - 1} more of its outputs)" if len(existing) > 1 \
+                else ""
+            return _bad_argument("--out", f"{existing[0]} exists{more} (use --force to "
+                                          "overwrite)")
         if report_dir.exists() and not args.force:
             raise ReportExistsError(f"{report_dir} exists (use --force to overwrite)")
         interrupt.expect(*targets, report_dir)
