@@ -33,6 +33,7 @@ class Reached(Exception):
 def heavy_steps_stubbed(monkeypatch, tmp_path):
     """The steps that take seconds to minutes raise :class:`Reached` instead."""
     import aris_ctrl.design.job as job
+    import aris_ctrl.design.montecarlo as montecarlo
     import aris_ctrl.mechanics.kinematics as kinematics
     import aris_ctrl.mechanics.plant as plant
     import aris_ctrl.mechanics.plant_cache as plant_cache
@@ -43,7 +44,8 @@ def heavy_steps_stubbed(monkeypatch, tmp_path):
 
     for mod, name in ((plant, "build_plant"), (plant, "build_truth"),
                       (plant_cache, "load_or_build"), (paper, "run_figures"),
-                      (kinematics, "Kinematics"), (job, "run_design")):
+                      (kinematics, "Kinematics"), (job, "run_design"),
+                      (montecarlo, "run_campaign")):
         monkeypatch.setattr(mod, name, reached)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("not a folder")

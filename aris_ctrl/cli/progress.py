@@ -60,11 +60,11 @@ class Progress:
             self.bar.set_description_str(text)
             self.bar.refresh()
 
-    def done(self) -> None:
-        """The step under way has finished (one line in a log)."""
-        self.n += 1
+    def done(self, steps: int = 1) -> None:
+        """The step under way has finished (``steps`` of the total; one line in a log)."""
+        self.n += steps
         if self.bar is not None:
-            self.bar.update(1)
+            self.bar.update(steps)
         elif not self.quiet:
             elapsed = time.perf_counter() - self.t0
             print(f"{self.prefix}: [{self.n}/{self.total}] {self.text} ({elapsed:.1f} s)",

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error
+from .progress import Progress
 
 __all__ = ["register", "run", "analyse"]
 
@@ -50,22 +51,18 @@ def register(subparsers) -> None:
 
 
 class _Progress:
-    def __init__(self, quiet, total):
-        self.bar = None
-        if not quiet:
-            from tqdm import tqdm
+    """``progress(label, step)`` for :func:`analyse` on :class:`~aris_ctrl.cli.progress.
+    Progress` (a bar on a terminal, one line per finished step in a log)."""
 
-            self.bar = tqdm(total=total, file=sys.stderr, leave=False,
-                            bar_format="{desc} [{elapsed}] {bar:20} {n}/{total}")
+    def __init__(self, quiet, total):
+        self.progress = Progress(quiet, total)
 
     def __call__(self, label, step=1):
-        if self.bar is not None:
-            self.bar.set_description_str(label)
-            self.bar.update(step)
+        self.progress.step(label)
+        self.progress.done(step)
 
     def close(self):
-        if self.bar is not None:
-            self.bar.close()
+        self.progress.close()
 
 
 def analyse(spec, Kd, *, n_samples=None, vertices=True, mu_points=40, margin_points=300,
