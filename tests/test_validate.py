@@ -103,7 +103,9 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     rep = run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
                      plant=nominal_plant)
     assert [f.name for f in rep.files] == ["lqr_default.npz", "lqr_default.mat",
-                                           "lqr_default.json"]
+                                           "lqr_default.json", "lqr_default_plant.npz",
+                                           "lqr_default_plant.mat", "lqr_default_loop.npz",
+                                           "lqr_default_loop.mat"]
     K, prov = read_gain_file(rep.files[0])
     assert K.dt == pytest.approx(1e-3) and K.ninputs == 17 and K.noutputs == 8
     assert prov["method"] == "lqg" and len(prov["design_sha256"]) == 64
