@@ -20,6 +20,7 @@ from ..conventions import AXES, PASS_THROUGH_HZ
 from ..errors import ArisError
 from ..files import jsonable
 from ..io.gains import GainFileExistsError, gain_file_paths, versions, write_gain_files
+from ..io.reproducible import created_stamp, stable_path, strip_volatile
 from ..mechanics.plant import build_plant
 from . import synthesis as syn
 from .loop import discretize, stability_margins
@@ -27,7 +28,7 @@ from .methods import method_options, output_feedback_methods
 from .plant import write_matrices
 from .spec import DesignSpec, design_model, design_plant, load_design
 
-__all__ = ["DesignReport", "run_design", "write_loop_files"]
+__all__ = ["DesignReport", "run_design", "output_paths", "write_loop_files"]
 
 
 @dataclass
@@ -118,12 +119,12 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
     t0 = time.perf_counter()
     spec = design if isinstance(design, DesignSpec) else load_design(design)
     out_dir = Path(out_dir) if out_dir is not None else spec.path.parent / "out"
-    if not force and any(t.exists() for t in gain_file_paths(out_dir, spec.name)):
+    if not force and any(t.exists() for t in output_paths(out_dir, spec.name)):
         raise GainFileExistsError(f"gain file(s) exist in {out_dir} for {spec.name} (use "
                                   "force to overwrite)")
     model, plant, G = _model_and_linearization(spec, plant)
     times["model_and_linearization"] = time.perf_counter() - t0
-    info = {"model": str(model.path), "model_sha256": model.sha256,
+    info = {"model": stable_path(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "variant": model.variant,
             "umbilicals": len(model.umbilicals)}
     dp = design_plant(spec, G, model, info=info)
@@ -145,7 +146,9 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
     Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
                      outputs=list(dp.command_names))
     report.files = write_gain_files(out_dir, spec.name, Kd_named,
-                                    _provenance(report, model), force=force)
+                                    strip_volatile(_provenance(report, model)), force=force)
+    report.files += dp.export(out_dir / f"{spec.name}_plant", controller=res.controller,
+                              result=res.summary())
     report.files += write_loop_files(out_dir, spec.name, dp)
     times["total"] = time.perf_counter() - t0
     return report
@@ -225,11 +228,23 @@ def _validate(report: DesignReport, plant, model, progress) -> None:
         report.requirement = check_requirement(bb.t, bb.flotor_acc)
 
 
+def output_paths(out_dir, name: str) -> list[Path]:
+    """Every file the job writes in ``out_dir``: the gain files
+    (:func:`~aris_ctrl.io.gains.gain_file_paths`), the generalized plant beside them,
+    ``NAME_plant.npz`` and ``NAME_plant.mat`` (:meth:`DesignPlant.export
+    <aris_ctrl.design.plant.DesignPlant.export>`, with the synthesised controller), and the
+    judged open loop ``NAME_loop.{npz,mat}`` (:func:`write_loop_files`)."""
+    return [*gain_file_paths(out_dir, name),
+            *(Path(out_dir) / f"{name}_{kind}{s}" for kind in ("plant", "loop")
+              for s in (".npz", ".mat"))]
+
+
 def _provenance(report: DesignReport, model) -> dict:
     """What a gain file records about where its controller came from."""
     spec, res = report.spec, report.result
-    prov = {"design": spec.name, "design_file": str(spec.path), "design_sha256": spec.sha256,
-            "model_file": str(model.path), "model_sha256": model.sha256,
+    prov = {"design": spec.name, "design_file": stable_path(spec.path),
+            "design_sha256": spec.sha256,
+            "model_file": stable_path(model.path), "model_sha256": model.sha256,
             "stiffness": spec.stiffness, "method": spec.method,
             "gamma_claimed": res.gamma, "gamma_optimal": res.solver.get("gamma_optimal"),
             "norm_achieved": res.norm, "norm_type": res.norm_type,
@@ -238,7 +253,7 @@ def _provenance(report: DesignReport, model) -> dict:
             "transmissibility_linear_db": report.transmissibility, "versions": versions(),
             "units": {"inputs": "ft/s^2 (accelerometer heads, F axes), ft (gaps)",
                       "outputs": "A (coil current commands)"},
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            "created": created_stamp()}
     if report.validation is not None:
         prov["validation"] = report.validation.summary()
     if report.requirement is not None:

@@ -8,6 +8,10 @@ files' SHA-256, the toolbox's and libraries' versions, the method, γ (claimed a
 ``gamma_optimal``: the optimum the method found — sb10ad's bisection bound, the LMI's γ* —
 or null for the H2 family) and the stability margins.  The three files are written whole
 (temporary file, then rename) and never overwrite existing ones unless ``force=True``.
+With ``SOURCE_DATE_EPOCH`` set the bytes depend on the design, the model and the versions only
+(:mod:`aris_ctrl.io.reproducible`).  Beside them the job writes the generalized plant it
+synthesised on, ``NAME_plant.{npz,mat}`` (:meth:`DesignPlant.export
+<aris_ctrl.design.plant.DesignPlant.export>`), for a second implementation to check.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 
 from ..errors import ArisError
 from ..files import atomic_files, jsonable
+from .reproducible import write_mat, write_npz
 
 __all__ = ["write_gain_files", "read_gain_file", "GainFileExistsError", "versions",
            "gain_file_paths"]
@@ -60,8 +65,6 @@ def write_gain_files(out_dir, name: str, K: ct.StateSpace, provenance: dict,
     GainFileExistsError
         When one of the files exists and ``force`` is false (nothing is written then).
     """
-    import scipy.io
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     targets = gain_file_paths(out_dir, name)
@@ -76,10 +79,10 @@ def write_gain_files(out_dir, name: str, K: ct.StateSpace, provenance: dict,
             "input_names": list(K.input_labels), "output_names": list(K.output_labels)}
     with atomic_files(targets) as (npz, mat, js):
         with npz.open("wb") as fh:
-            np.savez(fh, **{k: (np.array(v, dtype=str) if isinstance(v, list) else v)
-                            for k, v in data.items()}, provenance=json.dumps(prov))
+            write_npz(fh, {**{k: (np.array(v, dtype=str) if isinstance(v, list) else v)
+                              for k, v in data.items()}, "provenance": json.dumps(prov)})
         with mat.open("wb") as fh:
-            scipy.io.savemat(fh, {**data, "provenance": json.dumps(prov)}, oned_as="column")
+            write_mat(fh, {**data, "provenance": json.dumps(prov)}, oned_as="column")
         js.write_text(json.dumps({"A": data["A"].tolist(), "B": data["B"].tolist(),
                                   "C": data["C"].tolist(), "D": data["D"].tolist(),
                                   "dt": dt, "input_names": data["input_names"],
