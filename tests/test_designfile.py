@@ -71,3 +71,16 @@ def test_unreadable_and_bad_toml(tmp_path):
     f.write_text("[design\n")
     with pytest.raises(DesignFileError, match="valid TOML"):
         load_design(f)
+
+
+def test_unknown_stiffness_variant_names_the_design_key(tmp_path):
+    """A variant the model file does not define is the design file's error (its [design]
+    stiffness key), not the model file's [variants] table (found by the property test)."""
+    from aris_ctrl.design.spec import design_model
+
+    f = tmp_path / "d.toml"
+    f.write_text(MINIMAL + 'stiffness = "l0ow"\n')
+    with pytest.raises(DesignFileError) as exc:
+        design_model(load_design(f))
+    msg = str(exc.value)
+    assert str(f) in msg and "[design]" in msg and "stiffness" in msg and "low" in msg

@@ -102,9 +102,7 @@ def _check(load, path: Path) -> None:
         try:
             load(path)
         except ArisError as exc:
-            # the file, or (design files) the model file it names: hypothesis found that an
-            # unknown [design] stiffness variant is reported against the model file's
-            # [variants] table, not the design's key (open; see the issue-17 note)
+            # the file, or (design files) the model file it names when that file is at fault
             assert str(path) in str(exc) or str(MODEL) in str(exc), \
                 f"the message does not name the file: {exc}"
 

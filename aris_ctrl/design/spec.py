@@ -375,6 +375,13 @@ def design_model(spec: DesignSpec):
     if not spec.umbilicals:
         model = model.without_umbilicals()
     if spec.stiffness is not None:
+        if isinstance(spec.stiffness, str) and spec.stiffness not in model.variants:
+            # the design file's key is what is wrong, not the model file's [variants]
+            raise DesignFileError(
+                spec.path, "design", "stiffness",
+                f"a number or a variant of {model.path.name} "
+                f"({', '.join(sorted(model.variants)) or 'none defined'}), "
+                f"got {spec.stiffness!r}")
         model = model.with_stiffness(spec.stiffness)
     return model
 
