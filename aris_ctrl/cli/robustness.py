@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -300,18 +298,12 @@ def write(res: dict, out: Path, force: bool = False) -> Path:
     out = Path(out)
     if out.exists() and not force:
         raise FileExistsError(f"{out} exists (use --force to overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}-"))
-    try:
+    from ..files import atomic_dir
+
+    with atomic_dir(out) as tmp:
         pngs = _plots(res, tmp)
         (tmp / "robustness.json").write_text(json.dumps(to_json(res), indent=1))
         (tmp / "summary.md").write_text(summary_markdown(res, pngs))
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 

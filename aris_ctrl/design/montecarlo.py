@@ -78,6 +78,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArisError
+from ..files import atomic_path
 
 __all__ = ["CampaignError", "CampaignMismatchError", "CampaignWarning", "CampaignInputs",
            "CampaignResult", "campaign_inputs", "run_sample", "run_campaign", "read_records",
@@ -415,11 +416,10 @@ def nominal_linearization(plant, key: str, k, c):
     G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.npz")
-        np.savez(tmp, A=G.A, B=G.B, C=G.C, D=G.D, states=np.array(G.state_labels),
-                 inputs=np.array(G.input_labels), outputs=np.array(G.output_labels),
-                 name=np.array(G.name))
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            np.savez(tmp, A=G.A, B=G.B, C=G.C, D=G.D, states=np.array(G.state_labels),
+                     inputs=np.array(G.input_labels), outputs=np.array(G.output_labels),
+                     name=np.array(G.name))
     except OSError:  # a read-only cache is not an error
         pass
     return G
@@ -604,9 +604,8 @@ def read_manifest(out) -> dict | None:
 
 
 def _write_whole(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def _manifest(inputs: CampaignInputs, spec, uset, seed: int, samples: int) -> dict:
