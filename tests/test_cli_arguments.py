@@ -50,6 +50,9 @@ def heavy_steps_stubbed(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("not a folder")
     (tmp_path / "gains.json").write_text("{not json")
+    (tmp_path / "short.csv").write_text("Time (s), X-Axis (ug), Y-Axis (ug), Z-Axis (ug)\n"
+                                        + "".join(f"{0.1 * i:.1f}, 1, 2, 3\n"
+                                                  for i in range(30)))
     return tmp_path
 
 
@@ -110,6 +113,20 @@ FAULTS = [
      "such file"),
     (["validate", DESIGN, "--stator", "afile"], "argument --stator: 'afile': expected a "
      "station acceleration record (CSV) ending in .csv"),
+    (["robustness", DESIGN, "--stator", "missing.csv"], "argument --stator: 'missing.csv': "
+     "no such file"),
+    (["robustness", DESIGN, "--stator", "short.csv"], "argument --stator: short.csv: the "
+     "record is"),
+    (["montecarlo", DESIGN, "--samples", "2", "--stator", "short.csv"], "argument --stator: "
+     "short.csv: the record is"),
+    (["montecarlo", DESIGN, "--samples", "2", "--stator", "afile"], "argument --stator: "
+     "'afile': expected a station acceleration record (CSV) ending in .csv"),
+    (["robustness", DESIGN, "--samples", "-1"], "argument --samples: expected an integer "
+     "≥ 0"),
+    (["robustness", DESIGN, "--gains", "gains.json"], "argument --gains: gains.json: not a "
+     "readable gain file"),
+    (["robustness", DESIGN, "--out", "afile/r"], "argument --out: afile/r: cannot be "
+     "created"),
     (["report", "missing.json", "--out", "r"], "argument NAME.json: 'missing.json': no such"),
     (["report", "gains.json", "--out", "afile/r"], "argument --out: afile/r: cannot be "
      "created"),
@@ -150,6 +167,8 @@ def test_each_fault_exits_2_with_one_line_naming_it(heavy_steps_stubbed, capsys,
 
 def test_good_arguments_reach_the_work(heavy_steps_stubbed, capsys):
     for argv in (["design", DESIGN, "--out", "out"], ["validate", DESIGN, "--stator", STATOR],
+                 ["robustness", DESIGN, "--stator", STATOR, "--out", "rob"],
+                 ["montecarlo", DESIGN, "--samples", "2", "--stator", STATOR],
                  ["paper", "fig1", "--out", "figs"], ["linearize", "--out", "a.npz"],
                  ["pose", "--translate", "0.01", "0", "0"], ["rattle-space"]):
         assert _run(capsys, argv)[0] == "reached", argv

@@ -398,3 +398,22 @@ def test_perturbed_model_and_divergence_are_records(bundle, tmp_path):
                          only=[0], seed=SEED, progress=False).records[0]
     assert r2["status"] == "diverged" and "non-finite" in r2["error"]
     assert math.isnan(r2["worst_band_margin_db"])
+
+
+def test_a_station_record_drives_every_broadband_run(bundle, serial, tmp_path):
+    """``stator=`` (``--stator FILE``): the sample's broadband run is the record's 12 s (the
+    design's is 0.5 s) on the worker's copy of the record, its ⅓-octave check starts at the
+    band that length allows; the record is part of the campaign's identity (a folder of
+    runs on the design's spectrum is refused)."""
+    record = ROOT / "designs" / "examples" / "stator_synthetic.csv"
+    rec = mc.run_campaign(bundle["design"], out=tmp_path / "rec", only=[0], seed=SEED,
+                          progress=False, stator=record).records[0]
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["broadband_s"] == pytest.approx(12.0, abs=2e-3)
+    assert serial["records"][0]["broadband_s"] == pytest.approx(0.5)
+    assert 4.0 / 12.0 / 2 ** (1 / 6) <= rec["band_centres_hz"][0] <= 4.0 / 12.0 * 2 ** (1 / 3)
+    assert mc.read_manifest(tmp_path / "rec")["stator_sha256"] is not None
+    assert "--stator" in mc.rerun_command(mc.read_manifest(tmp_path / "rec"), 0)
+    with pytest.raises(mc.CampaignMismatchError, match="stator_sha256"):
+        mc.run_campaign(bundle["design"], N, serial["out"], seed=SEED, resume=True,
+                        progress=False, stator=record)

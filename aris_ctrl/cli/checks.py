@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["input_file", "output_folder", "output_file", "number", "integer", "one_of",
-           "writable_folder_problem"]
+           "writable_folder_problem", "stator_record_file", "STATOR_HELP"]
 
 
 def _fail(message: str):
@@ -53,6 +53,26 @@ def input_file(suffixes=None, what: str = "file"):
         return p
 
     return check
+
+
+#: ``--help`` text of ``--stator FILE`` (``validate``, ``robustness``, ``montecarlo``).
+STATOR_HELP = ("a measured station acceleration record (CSV: time and x, y, z columns, unit g, "
+               "µg, m/s² or ft/s²; SAMS/PIMS layout) for the broadband run, instead of the "
+               "design's ISS-like spectrum")
+
+
+def stator_record_file(text: str) -> Path:
+    """argparse type: a station acceleration record that reads (checked whole, now: a bad
+    or too-short record is refused before any work,
+    :func:`aris_ctrl.design.stator_record.load_stator_record`)."""
+    from ..design.stator_record import StatorFileError, load_stator_record
+
+    path = input_file((".csv", ".txt", ".dat"), "station acceleration record (CSV)")(text)
+    try:
+        load_stator_record(path)
+    except StatorFileError as exc:
+        _fail(str(exc))
+    return path
 
 
 def writable_folder_problem(path) -> str | None:

@@ -17,7 +17,13 @@ import time
 from pathlib import Path
 
 from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error, interrupt
-from .checks import input_file, output_folder, writable_folder_problem
+from .checks import (
+    STATOR_HELP,
+    input_file,
+    output_folder,
+    stator_record_file,
+    writable_folder_problem,
+)
 from .progress import Progress
 
 __all__ = ["register"]
@@ -43,10 +49,8 @@ def register(subparsers) -> None:
         description="Synthesise and validate DESIGN.toml on the nonlinear plant into a "
                     "temporary folder; print the figures of merit; exit 1 when a check fails.")
     v.add_argument("design", metavar="DESIGN.toml", type=_design_file)
-    v.add_argument("--stator", metavar="FILE", default=None, type=_stator_file,
-                   help="a measured station acceleration record (CSV: time and x, y, z "
-                        "columns, unit g, µg, m/s² or ft/s²; SAMS/PIMS layout) for the "
-                        "broadband run, instead of the design's ISS-like spectrum")
+    v.add_argument("--stator", metavar="FILE", default=None, type=stator_record_file,
+                   help=STATOR_HELP)
     v.add_argument("--quiet", action="store_true", help="no progress messages")
     v.set_defaults(func=run_validate_cmd)
 
@@ -61,20 +65,6 @@ def register(subparsers) -> None:
 
 
 _design_file = input_file((".toml",), "design file")
-
-
-def _stator_file(text: str):
-    """argparse type: a station acceleration record that reads (checked whole, now)."""
-    import argparse
-
-    from ..design.stator_record import StatorFileError, load_stator_record
-
-    path = input_file((".csv", ".txt", ".dat"), "station acceleration record (CSV)")(text)
-    try:
-        load_stator_record(path)
-    except StatorFileError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return path
 
 
 def _bad_argument(name: str, problem: str) -> int:
@@ -102,17 +92,10 @@ def _job(design, out_dir, force, validate, quiet, stator=None):
 def _run_job(design, out_dir, force, validate, quiet, stator=None):
     from ..design.job import run_design
     from ..design.spec import design_model, load_design
+    from ..design.stator_record import with_stator_record
     from ..mechanics.plant_cache import load_or_build
 
-    spec = load_design(design)
-    if stator is not None:  # the broadband run on the record, over its whole length
-        import dataclasses
-
-        from ..design.stator_record import load_stator_record
-
-        record = load_stator_record(stator)
-        spec = dataclasses.replace(spec, validation=dataclasses.replace(
-            spec.validation, spectrum=str(stator), duration_s=record.duration_s))
+    spec = with_stator_record(load_design(design), stator)
     do_val = spec.validation.enabled if validate is None else validate
     n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
     prog = Progress(quiet, 2 + n_val)

@@ -23,6 +23,7 @@ import warnings
 from pathlib import Path
 
 from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error, warn
+from .checks import STATOR_HELP, stator_record_file
 
 __all__ = ["register"]
 
@@ -75,6 +76,8 @@ def register(subparsers) -> None:
     p.add_argument("--only", type=_indices, metavar="INDEX", default=None,
                    help="run just these samples (e.g. 17 or 3,17) in this process and print "
                         "their records")
+    p.add_argument("--stator", metavar="FILE", default=None, type=stator_record_file,
+                   help=STATOR_HELP)
     p.add_argument("--no-plots", action="store_true", help="write no plots")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
@@ -106,7 +109,8 @@ def run(args) -> int:
             res = run_campaign(args.design, args.samples, out, seed=args.seed,
                                gains=args.gains, workers=args.workers,
                                scheduler=args.scheduler, resume=args.resume,
-                               serial=args.serial, only=args.only, progress=not args.quiet)
+                               serial=args.serial, only=args.only, progress=not args.quiet,
+                               stator=args.stator)
     finally:
         signal.signal(signal.SIGTERM, old)
     for w in caught:
@@ -119,6 +123,8 @@ def run(args) -> int:
                "--out", str(out), "--seed", str(args.seed), "--resume"]
         if args.gains:
             cmd[3:3] = ["--gains", args.gains]
+        if args.stator:
+            cmd += ["--stator", str(args.stator)]
         error(f"interrupted{kept}; continue with: {shlex.join(cmd)}")
         return 143 if _SIGNALLED["term"] else 130
     if args.only is not None:

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error
+from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error, interrupt
+from .checks import STATOR_HELP, input_file, integer, output_folder, stator_record_file
 from .progress import Progress
 
 __all__ = ["register", "run", "analyse"]
@@ -29,18 +30,26 @@ def register(subparsers) -> None:
         "robustness", help="disk margins, the uncertainty set sampled, μ; exit 1 on a "
                            "failed requirement",
         description=__doc__.split("\n\n")[1])
-    p.add_argument("design", metavar="DESIGN.toml")
-    p.add_argument("--samples", type=int, default=None,
+    p.add_argument("design", metavar="DESIGN.toml", type=input_file((".toml",), "design file"))
+    p.add_argument("--samples", type=integer(0, 100000), default=None,
                    help="quasi-random samples (default: the design file's [uncertainty] "
                         "samples)")
     p.add_argument("--no-vertices", action="store_true",
                    help="skip the corners of the box")
-    p.add_argument("--mu-points", type=int, default=40,
+    p.add_argument("--mu-points", type=integer(2, 5000), default=40,
                    help="frequencies of the μ analysis (default 40, plus ω = 0)")
-    p.add_argument("--margin-points", type=int, default=300,
+    p.add_argument("--margin-points", type=integer(10, 20000), default=300,
                    help="frequencies of the nominal disk margins (default 300)")
-    p.add_argument("--gains", default=None, help="gain file (default OUT/NAME.json)")
-    p.add_argument("--out", default=None,
+    p.add_argument("--gains", default=None, type=input_file((".json", ".npz", ".mat"),
+                                                            "gain file"),
+                   help="gain file (default OUT/NAME.json)")
+    p.add_argument("--stator", metavar="FILE", default=None, type=stator_record_file,
+                   help=STATOR_HELP + "; implies --nonlinear")
+    p.add_argument("--nonlinear", action="store_true",
+                   help="also run the broadband run on the nonlinear plant at the worst "
+                        "member (worst transmissibility at 0.1 Hz) and check the ISS "
+                        "requirement, the rattle space and the coil force there")
+    p.add_argument("--out", default=None, type=output_folder,
                    help="folder for the results (default OUT/NAME_robustness, OUT = "
                         "designs/out beside the design file)")
     p.add_argument("--force", action="store_true", help="overwrite an existing folder")
@@ -65,74 +74,22 @@ class _Progress:
 
 def analyse(spec, Kd, *, n_samples=None, vertices=True, mu_points=40, margin_points=300,
             progress=None, plant=None) -> dict:
-    """The whole analysis of one design (``Kd``: the sampled physical controller).
+    """The whole analysis of one design from its sampled physical controller ``Kd`` (a gain
+    file's): :func:`aris_ctrl.design.robust_analysis.design_loop`, then
+    :func:`~aris_ctrl.design.robust_analysis.robustness_analysis` (its dict, with the loop's
+    ``model``, ``plant``, ``dp``, ``Kc``, ``Kd`` added)."""
+    from ..design.robust_analysis import design_loop, robustness_analysis
 
-    Returns a dict with ``margins`` (``sampled``, ``continuous``: :func:`margins.loop_margins`),
-    ``sampled`` (:class:`robustness.SampledRobustness`), ``mu`` (:func:`robustness.mu_analysis`),
-    ``requirements``, ``passive_db`` (open-loop transmissibility on the dense grid), ``times_s``.
-    """
-    from ..analysis.linearize import linearize
-    from ..design import margins as mg
-    from ..design import robustness as R
-    from ..design.spec import design_model, design_plant
-    from ..design.uncertainty import UncertaintySet
-    from ..mechanics.plant_cache import load_or_build
-
-    def step(label):
-        if progress is not None:
-            progress(label)
-    times = {}
     t0 = time.perf_counter()
-    model = design_model(spec)
-    plant = load_or_build(model) if plant is None else plant
-    k = np.concatenate([lk.stiffness for lk in model.linkages])
-    c = np.concatenate([lk.damping for lk in model.linkages])
-    G = linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
-    dp = design_plant(spec, G, model)
-    if spec.discretization != "tustin":
-        from ..design import synthesis as syn
-        from ..design.methods import method_options
-
-        res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
-        Kc = dp.to_physical(res.controller)
-    else:
-        Kc = R.continuous_from_tustin(Kd)
-    Kd = type(Kd)(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
-                  outputs=list(dp.command_names))
-    Ga = dp.analysis_plant()
-    Gu = R.loop_plant(Ga, dp)
-    step("model and linearization")
-    times["model"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    nyq = 0.5 / float(Kd.dt)
-    margins = {"sampled": mg.loop_margins(Gu, Kd, n=margin_points)}
-    step("nominal margins, sampled loop")
-    margins["continuous"] = mg.loop_margins(Gu, Kc, n=margin_points, f_max=nyq)
-    step("nominal margins, continuous loop")
-    times["nominal_margins"] = time.perf_counter() - t1
-    uset = UncertaintySet.from_spec(spec, model)
-    from ..mechanics.plant_cache import model_key
-
-    sampled = R.sampled_analysis(spec, dp, Kc, Kd, model=model, uset=uset,
-                                 n_samples=n_samples, vertices=vertices,
-                                 plants={model_key(model): plant}, progress=step)
-    times["sampled"] = sampled.times_s["total"]
-    t2 = time.perf_counter()
-    lft = R.parametric_lft(dp, Kc, model, uset)
-    f_mu = np.r_[0.0, mg.frequency_grid(None, mu_points, 1e-4, nyq)]
-    mu = R.mu_analysis(lft, f_mu)
-    step("μ")
-    times["mu"] = time.perf_counter() - t2
-    passive = R.close_loop(Ga, type(Kd)(np.zeros((0, 0)), np.zeros((0, Kd.ninputs)),
-                                        np.zeros((Kd.noutputs, 0)),
-                                        np.zeros((Kd.noutputs, Kd.ninputs))), dp)
-    H = np.asarray(passive.frequency_response(2 * np.pi * sampled.freqs_hz).complex)
-    passive_db = 20 * np.log10(np.abs(np.stack([H[i, i] for i in range(6)], axis=1)))
-    reqs = R.check_requirements(margins["sampled"], sampled, mu)
-    times["total"] = time.perf_counter() - t0
-    return {"spec": spec, "margins": margins, "sampled": sampled, "mu": mu,
-            "requirements": reqs, "passive_db": passive_db, "uncertainty": uset.to_dict(),
-            "times_s": times}
+    loop = design_loop(spec, Kd, plant)
+    t_model = time.perf_counter() - t0
+    res = robustness_analysis(spec, loop["dp"], loop["Kc"], loop["Kd"], model=loop["model"],
+                              plant=loop["plant"], n_samples=n_samples, vertices=vertices,
+                              mu_points=mu_points, margin_points=margin_points,
+                              progress=progress)
+    res["times_s"]["model"] = t_model
+    res["times_s"]["total"] += t_model
+    return {**res, **loop}
 
 
 def _jsonable(v):
@@ -272,8 +229,20 @@ def summary_markdown(res: dict, pngs=()) -> str:
           f"- robust stability: peak μ = {_fmt(mu['rs_peak'], 4)} at {_fmt(mu['rs_peak_hz'])} Hz "
           f"→ guaranteed stable for the box scaled by {_fmt(mu['rs_margin'], 4)}",
           f"- robust performance (requirement weight): peak μ = {_fmt(mu['rp_peak'], 4)} at "
-          f"{_fmt(mu['rp_peak_hz'])} Hz", "",
-          "## Requirements", "", "| requirement | value | limit | at | passed |",
+          f"{_fmt(mu['rp_peak_hz'])} Hz", ""]
+    nl = res.get("nonlinear")
+    if nl:
+        req, m = nl["requirement"], nl["margins"]
+        L += ["## The nonlinear plant at the worst member", "",
+              f"{nl['member']['kind']} {nl['member']['index']} (worst {nl['metric']}); "
+              f"broadband run of {nl['duration_s']:.4g} s on "
+              f"{'the ISS-like spectrum' if nl['spectrum'] == 'iss' else nl['spectrum']}: "
+              f"worst ⅓-octave band margin {_fmt(req['worst_margin_db'], 3)} dB "
+              f"({'met' if req['passed'] else 'MISSED'}); largest gap "
+              f"{_fmt(m['max_gap_ft'], 4)} ft (rattle margin {_fmt(m['rattle_margin'], 3)}); "
+              f"largest coil force {_fmt(m['max_force_lbf'], 4)} lbf (force margin "
+              f"{_fmt(m['force_margin'], 3)}).", ""]
+    L += ["## Requirements", "", "| requirement | value | limit | at | passed |",
           "|---|---:|---:|---|---|"]
     for r in res["requirements"]:
         L.append(f"| {r['where']}: {r['description']} | {_fmt(r['value'], 4)} | "
@@ -286,9 +255,10 @@ def summary_markdown(res: dict, pngs=()) -> str:
 
 
 def to_json(res: dict) -> dict:
-    mu = {k: v for k, v in res["mu"].items()}
+    mu = None if res["mu"] is None else dict(res["mu"])
     return _jsonable({"design": res["spec"].name, "margins": res["margins"],
                       "sampled": res["sampled"].summary(), "mu": mu,
+                      "nonlinear": res.get("nonlinear"),
                       "requirements": res["requirements"], "uncertainty": res["uncertainty"],
                       "times_s": res["times_s"]})
 
@@ -310,29 +280,46 @@ def write(res: dict, out: Path, force: bool = False) -> Path:
 def run(args) -> int:
     from ..design.job import run_design
     from ..design.spec import load_design
+    from ..design.stator_record import with_stator_record
     from ..io.gains import read_gain_file
 
-    spec = load_design(args.design)
+    spec = with_stator_record(load_design(args.design), args.stator)
+    nonlinear = args.nonlinear or args.stator is not None
     out_dir = spec.path.parent / "out"
     gains = Path(args.gains) if args.gains else out_dir / f"{spec.name}.json"
     target = Path(args.out) if args.out else out_dir / f"{spec.name}_robustness"
     if target.exists() and not args.force:
         error(f"{target} exists (use --force to overwrite)")
         return EXIT_BAD_INPUT
+    interrupt.expect(target)
     if not gains.exists():
         if not args.quiet:
             print(f"no gain file {gains}: designing first", file=sys.stderr)
         run_design(spec.path, gains.parent, force=False, validate=False)
-    Kd, _prov = read_gain_file(gains)
+    try:
+        Kd, _prov = read_gain_file(gains)
+    except (OSError, ValueError, KeyError) as exc:
+        name = "--gains" if args.gains else "DESIGN.toml"
+        error(f"argument {name}: {gains}: not a readable gain file ({exc})")
+        return EXIT_BAD_INPUT
+    from ..design.robust_analysis import analysis_steps
     from ..design.uncertainty import UncertaintySet
 
     n = spec.uncertainty.samples if args.samples is None else args.samples
-    nv = 0 if args.no_vertices else len(UncertaintySet.from_spec(spec).vertices())
-    prog = _Progress(args.quiet, 5 + nv + n)
+    steps = analysis_steps(spec, n, not args.no_vertices)
+    prog = _Progress(args.quiet, steps + int(nonlinear))
     try:
         res = analyse(spec, Kd, n_samples=n, vertices=not args.no_vertices,
                       mu_points=args.mu_points, margin_points=args.margin_points,
                       progress=prog)
+        if nonlinear:
+            from ..design.worst_case import nonlinear_requirements, nonlinear_worst_case
+            res["nonlinear"] = nonlinear_worst_case(
+                spec, res["Kc"], res["Kd"], res["sampled"], model=res["model"],
+                plant=res["plant"], uset=UncertaintySet.from_spec(spec, res["model"]))
+            res["requirements"] += nonlinear_requirements(res["nonlinear"])
+            res["times_s"]["nonlinear"] = res["nonlinear"]["time_s"]
+            prog("nonlinear broadband run at the worst member")
     finally:
         prog.close()
     write(res, target, force=args.force)

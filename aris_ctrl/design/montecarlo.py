@@ -136,6 +136,9 @@ class CampaignInputs:
         design model).
     design_path, gains_path : str
         Where they are on the client (for messages and the re-run command).
+    stator_rel, stator_sha256, stator_path : str, optional
+        A measured station record (``--stator FILE``) the broadband runs use instead of the
+        design's spectrum: its key in ``files``, its SHA-256 and where it is on the client.
     """
 
     files: dict
@@ -150,6 +153,9 @@ class CampaignInputs:
     design_path: str
     gains_path: str
     name: str
+    stator_rel: str | None = None
+    stator_sha256: str | None = None
+    stator_path: str | None = None
 
 
 def _sha(b: bytes) -> str:
@@ -162,7 +168,7 @@ def default_gains(spec) -> Path:
     return spec.path.parent / "out" / f"{spec.name}.npz"
 
 
-def campaign_inputs(design, gains=None) -> CampaignInputs:
+def campaign_inputs(design, gains=None, stator=None) -> CampaignInputs:
     """Read a design file, its model file and its gain file into :class:`CampaignInputs`.
 
     Parameters
@@ -171,6 +177,9 @@ def campaign_inputs(design, gains=None) -> CampaignInputs:
         Design file (TOML).
     gains : path, optional
         Gain file; default :func:`default_gains`.
+    stator : path, optional
+        A station acceleration record for the broadband runs
+        (:func:`aris_ctrl.design.stator_record.with_stator_record`).
 
     Raises
     ------
@@ -206,9 +215,12 @@ def campaign_inputs(design, gains=None) -> CampaignInputs:
         paths.append(Path(spec.model).resolve())
     if spec.validation.spectrum != "iss":
         paths.append(Path(spec.validation.spectrum).resolve())
+    if stator is not None:
+        paths.append(Path(stator).resolve())
     root = Path(os.path.commonpath([str(p.parent) for p in paths]))
     files = {str(p.relative_to(root)): p.read_bytes() for p in paths}
     design_rel = str(paths[0].relative_to(root))
+    stator_rel = None if stator is None else str(paths[-1].relative_to(root))
     h = hashlib.sha256()
     for k in sorted(files):
         h.update(k.encode() + b"\0" + _sha(files[k]).encode())
@@ -218,7 +230,9 @@ def campaign_inputs(design, gains=None) -> CampaignInputs:
                           design_sha256=spec.sha256, model_sha256=model.sha256,
                           model_key=model_key(model), gains_sha256=_sha(gbytes),
                           design_path=str(spec.path.resolve()), gains_path=str(gains.resolve()),
-                          name=spec.name)
+                          name=spec.name, stator_rel=stator_rel,
+                          stator_sha256=None if stator_rel is None else _sha(files[stator_rel]),
+                          stator_path=None if stator is None else str(paths[-1]))
 
 
 # --------------------------------------------------------------------------- controllers
@@ -364,6 +378,10 @@ class _WorkerContext:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.spec = load_design(self.root / inputs.design_rel)
+            if inputs.stator_rel is not None:  # --stator: the broadband run on the record
+                from .stator_record import with_stator_record
+
+                self.spec = with_stator_record(self.spec, self.root / inputs.stator_rel)
             self.model = design_model(self.spec)
         self.key = model_key(self.model)
         self.plant = load_or_build(self.model)
@@ -618,12 +636,14 @@ def _manifest(inputs: CampaignInputs, spec, uset, seed: int, samples: int) -> di
             "uncertainty": uset.to_dict(), "parameters": list(uset.names),
             "frequencies_hz": list(spec.validation.frequencies_hz),
             "dwell_loops": dwell_loops(spec), "axes": list(AXES),
+            "stator_file": inputs.stator_path, "stator_sha256": inputs.stator_sha256,
             "duration_s": spec.validation.duration_s, "rattle_space_ft": spec.rattle_space,
             "force_limit_lbf": spec.force_limit, "aris_ctrl": __version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 
 
-_IDENTITY = ("design_sha256", "model_sha256", "model_key", "gains_sha256", "seed")
+_IDENTITY = ("design_sha256", "model_sha256", "model_key", "gains_sha256", "seed",
+             "stator_sha256")
 
 
 def _check_manifest(out: Path, old: dict, new: dict) -> None:
@@ -773,7 +793,7 @@ def _register_blas_pin(client) -> None:
 def run_campaign(design, samples: int | None = None, out=None, *, seed: int = 1, gains=None,
                  workers: int | None = None, scheduler: str | None = None,
                  resume: bool = False, serial: bool = False, only=None, progress: bool = True,
-                 connect_timeout: float = CONNECT_TIMEOUT_S) -> CampaignResult:
+                 connect_timeout: float = CONNECT_TIMEOUT_S, stator=None) -> CampaignResult:
     """Run (or resume) a Monte-Carlo campaign.
 
     Parameters
@@ -801,6 +821,9 @@ def run_campaign(design, samples: int | None = None, out=None, *, seed: int = 1,
         Run just these sample indices, in this process (a failed sample, alone).
     progress : bool
         Show progress on stderr.
+    stator : path, optional
+        A measured station acceleration record: every broadband run uses it (over its whole
+        length) instead of the design's spectrum, and the ⅓-octave check runs on that.
 
     Returns
     -------
@@ -817,8 +840,10 @@ def run_campaign(design, samples: int | None = None, out=None, *, seed: int = 1,
     from .uncertainty import UncertaintySet
 
     t_start = time.perf_counter()
-    inputs = campaign_inputs(design, gains)
-    spec = load_design(design)
+    from .stator_record import with_stator_record
+
+    inputs = campaign_inputs(design, gains, stator)
+    spec = with_stator_record(load_design(design), stator)
     uset = UncertaintySet.from_spec(spec)
     if only is not None:
         todo = sorted({int(i) for i in only})
@@ -916,7 +941,9 @@ def rerun_command(manifest: dict, index: int) -> str:
     """The one command that re-runs sample ``index`` alone."""
     return " ".join(["aris-design", "montecarlo", shlex.quote(manifest["design_file"]),
                      "--gains", shlex.quote(manifest["gains_file"]),
-                     "--seed", str(manifest["seed"]), "--only", str(index)])
+                     "--seed", str(manifest["seed"]), "--only", str(index)]
+                    + (["--stator", shlex.quote(manifest["stator_file"])]
+                       if manifest.get("stator_file") else []))
 
 
 def _metrics(manifest: dict) -> list[dict]:

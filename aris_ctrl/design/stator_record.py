@@ -48,8 +48,8 @@ import numpy as np
 from ..conventions import MICRO_G
 from ..errors import ArisError
 
-__all__ = ["StatorFileError", "StatorRecord", "load_stator_record", "UNITS",
-           "MIN_DURATION_S", "MAX_GAP_SAMPLES"]
+__all__ = ["StatorFileError", "StatorRecord", "load_stator_record", "with_stator_record",
+           "UNITS", "MIN_DURATION_S", "MAX_GAP_SAMPLES"]
 
 #: The shortest record accepted, s.
 MIN_DURATION_S = 10.0
@@ -322,3 +322,23 @@ def load_stator_record(path, *, min_duration_s: float = MIN_DURATION_S) -> Stato
     else:
         tu = t[0] + h * np.arange(len(t))
     return StatorRecord(path=path, t=tu - tu[0], a=a, unit=unit, comments=comments)
+
+
+def with_stator_record(spec, path):
+    """``spec`` (a :class:`~aris_ctrl.design.spec.DesignSpec`) with its broadband run on the
+    station record ``path`` over the record's whole length, instead of the design file's
+    ``[validation] spectrum`` (what ``--stator FILE`` means for ``validate``, ``robustness``
+    and ``montecarlo``); ``spec`` itself when ``path`` is None.
+
+    Raises
+    ------
+    StatorFileError
+        The record is unreadable, malformed or too short.
+    """
+    import dataclasses
+
+    if path is None:
+        return spec
+    record = load_stator_record(path)
+    return dataclasses.replace(spec, validation=dataclasses.replace(
+        spec.validation, spectrum=str(Path(path).resolve()), duration_s=record.duration_s))
