@@ -56,3 +56,34 @@ def test_stator_record_drives_the_nonlinear_run_at_the_worst_member(gains, tmp_p
     for r in failed:
         assert f"FAILED {r['where']}: {r['description']}" in printed
     assert "## The nonlinear plant at the worst member" in (out / "summary.md").read_text()
+
+
+def test_signals_mid_run_exit_130_and_143_and_leave_nothing_behind(gains, tmp_path):
+    """SIGTERM and SIGINT while the analysis runs (after its first step): exit 143 / 130,
+    the line says nothing was written and no temporary file is left, in the process's
+    TMPDIR or beside the target folder."""
+    import signal
+
+    from test_interrupts import _start, _wait_for
+
+    from aris_ctrl.cli import interrupt
+
+    outs = {s: tmp_path / f"out_{s.name}" for s in (signal.SIGTERM, signal.SIGINT)}
+    runs = {s: _start(["robustness", str(DESIGN), "--gains", str(gains), "--out", str(o),
+                       "--samples", "4", "--margin-points", "40"], tmp_path, s.name)
+            for s, o in outs.items()}
+    for s, (proc, err, _) in runs.items():
+        _wait_for(err, "[1/", proc)  # the loop is built: the margins are being computed
+        proc.send_signal(s)
+    for s, (proc, err, tmpdir) in runs.items():
+        proc.communicate(timeout=240)
+        text = err.read_text()
+        print(f"robustness ({s.name}): exit {proc.returncode}; stderr: "
+              f"{text.strip().splitlines()[-1]}")
+        assert proc.returncode == interrupt.SIGNALS[s]
+        assert f"interrupted by {s.name}" in text and "Traceback" not in text
+        assert "no output was written" in text and "no temporary files left" in text
+        assert list(tmpdir.iterdir()) == []
+        assert not outs[s].exists()
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert all(not n.startswith(".") for n in left), left  # no temporary folder beside
