@@ -37,6 +37,7 @@ def _sha(p: Path) -> str:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, nominal_plant):
     from aris_ctrl.design.job import run_design
+    from aris_ctrl.report.report import write_report
 
     mp = pytest.MonkeyPatch()
     out = {}
@@ -48,6 +49,8 @@ def runs(tmp_path_factory, nominal_plant):
                 mp.setenv("SOURCE_DATE_EPOCH", epoch)
             folder = tmp_path_factory.mktemp(f"design_{label}")
             rep = run_design(DESIGN, folder, validate=False, plant=nominal_plant)
+            rep.times["wall"] = 1.0 + len(out)  # as the command line adds it: differs per run
+            write_report(rep, folder.parent / f"{folder.name}_report")
             out[label] = (folder, rep)
     finally:
         mp.undo()
@@ -170,3 +173,27 @@ def test_octave_closes_the_exported_plant_with_the_toolbox_controller(runs, tmp_
     scale = np.abs(mine).max()
     print(f"closed-loop poles: {len(mine)}, largest gap {gap:.3e} (|λ| up to {scale:.3g})")
     assert gap <= 1e-8 * scale
+
+
+def _report(run) -> Path:
+    folder, _ = run
+    return folder.parent / f"{folder.name}_report"
+
+
+def test_report_folder_same_bytes_under_source_date_epoch(runs):
+    """The report folder (PNG plots, summary.md, merits.json) of two runs under the same
+    ``SOURCE_DATE_EPOCH`` is byte-identical: no time stamp, wall time or absolute path in
+    it; without it, the summary names the gain files by their absolute paths."""
+    a, b, plain = _report(runs["first"]), _report(runs["second"]), _report(runs["plain"])
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    assert {"summary.md", "merits.json", "transmissibility.png"} <= set(names)
+    for name in names:
+        print(f"{name}: {_sha(a / name)[:16]}")
+        assert _sha(a / name) == _sha(b / name), name
+    text = (a / "summary.md").read_text()
+    assert str(runs["first"][0]) not in text and "`hinf_default.npz`" in text
+    assert "wall" not in json.loads((a / "merits.json").read_text()).get("times_s", {})
+    assert str(runs["plain"][0].resolve() / "hinf_default.npz") in (plain / "summary.md"
+                                                                   ).read_text()
+    assert json.loads((plain / "merits.json").read_text())["times_s"]["wall"] == 3.0

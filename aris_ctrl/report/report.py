@@ -15,8 +15,8 @@ from ..conventions import PASS_THROUGH_DB, TARGETS_DB
 from ..errors import ArisError
 from ..files import atomic_dir
 
-__all__ = ["write_report", "ReportExistsError", "failed_checks", "plot_transmissibility",
-           "summary_markdown", "isolation_targets"]
+__all__ = ["write_report", "reproducible_merits", "ReportExistsError", "failed_checks",
+           "plot_transmissibility", "summary_markdown", "isolation_targets"]
 
 
 class ReportExistsError(ArisError):
@@ -143,13 +143,26 @@ def plot_transmissibility(merits: dict, path=None):
     return fig
 
 
+def reproducible_merits(merits: dict) -> dict:
+    """``merits`` as the report folder holds them: the files' paths through
+    :func:`~aris_ctrl.io.reproducible.stable_path` and, when ``SOURCE_DATE_EPOCH`` is set,
+    without wall-clock durations (:func:`~aris_ctrl.io.reproducible.strip_volatile`), so that
+    the same design gives the same bytes."""
+    from ..io.reproducible import stable_path, strip_volatile
+
+    return strip_volatile({**merits, "files": [stable_path(f) for f in merits.get("files", [])]})
+
+
 def write_report(report, out_dir, force: bool = False) -> Path:
     """Write ``out_dir`` (PNG plots, ``summary.md``, ``merits.json``) for a
-    :class:`aris_ctrl.design.job.DesignReport`."""
+    :class:`aris_ctrl.design.job.DesignReport`.
+
+    Byte-reproducible under ``SOURCE_DATE_EPOCH`` (:func:`reproducible_merits`; the PNGs'
+    only metadata is matplotlib's ``Software`` text, no time stamp)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
-    merits = report.figures_of_merit()
+    merits = reproducible_merits(report.figures_of_merit())
     with atomic_dir(out_dir) as tmp:
         plot_transmissibility(merits, tmp / "transmissibility.png")
         pngs = ["transmissibility.png"]
