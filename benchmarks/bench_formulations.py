@@ -360,7 +360,7 @@ def child_job(form: str) -> dict:
         for _ in range(2):
             t0, c0 = time.perf_counter(), time.process_time()
             rc = cli_main(["design", str(designs_dir() / DESIGN), "--out", tmp, "--force",
-                           "--quiet"])
+                           "--no-robustness", "--quiet"])
             walls.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
     return {"formulation": form, "cold_or_first_s": walls[0], "warm_s": walls[1],

@@ -50,7 +50,8 @@ def make_design(work: Path, duration: float, freqs, model: str) -> tuple[Path, P
     design.write_text(text)
     spec = load_design(design)
     plant = load_or_build(design_model(spec))
-    rep = run_design(design, out_dir=work / "out", validate=False, plant=plant, force=True)
+    rep = run_design(design, out_dir=work / "out", validate=False, plant=plant, force=True,
+                     robustness=False)
     return design, rep.files[0]
 
 

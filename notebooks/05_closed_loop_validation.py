@@ -51,7 +51,7 @@ model = design_model(spec)
 plant = load_or_build(model)  # the nonlinear plant (cached on disk after the first build)
 k = np.concatenate([lk.stiffness for lk in model.linkages])
 c = np.concatenate([lk.damping for lk in model.linkages])
-rep = run_design(spec.path, tempfile.mkdtemp(), validate=False, plant=plant)
+rep = run_design(spec.path, tempfile.mkdtemp(), validate=False, plant=plant, robustness=False)
 dp, Kc, Kd = rep.design_plant, rep.controller, rep.controller_d
 print(f"controller: {Kc.nstates} states, sampled at {1 / Kd.dt:g} Hz")
 

@@ -52,7 +52,7 @@ design = work / "hinf_mc.toml"
 design.write_text(text)
 spec = load_design(design)
 plant = load_or_build(design_model(spec))          # the model cache the workers load from
-rep = run_design(design, out_dir=work / "out", validate=False, plant=plant)
+rep = run_design(design, out_dir=work / "out", validate=False, plant=plant, robustness=False)
 print("gain file:", rep.files[0])
 
 # %% [markdown]

@@ -27,7 +27,7 @@ def job(tmp_path_factory):
 def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, capsys):
     monkeypatch.setenv("ARIS_CTRL_CACHE", str(job / "cache"))
     design = str(job / "designs" / "lqr_default.toml")
-    assert main(["design", design, "--no-validate", "--quiet"]) == 0
+    assert main(["design", design, "--no-validate", "--no-robustness", "--quiet"]) == 0
     first = capsys.readouterr().out
     assert "model miss" in first
     out = job / "designs" / "out"
@@ -40,10 +40,11 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     assert gains["dt"] == pytest.approx(1e-3) and len(gains["input_names"]) == 17
     assert gains["provenance"]["gamma_optimal"] is None  # LQG: no γ optimum to record
     # an existing output is not overwritten without --force …
-    assert main(["design", design, "--no-validate", "--quiet"]) == 2
+    assert main(["design", design, "--no-validate", "--no-robustness", "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
     # … and with it the second run loads the model from the cache
-    assert main(["design", design, "--no-validate", "--quiet", "--force"]) == 0
+    assert main(["design", design, "--no-validate", "--no-robustness", "--quiet",
+                 "--force"]) == 0
     assert "model hit" in capsys.readouterr().out
     # (a corrupt cache entry is rebuilt, never used: tests/test_cache.py)
     # the report can be rewritten from the gain file alone
@@ -51,9 +52,16 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     assert "lqr_default" in (job / "rep" / "summary.md").read_text()
 
 
+#: A cheap robust-analysis step: the nominal member only, coarse margins, no μ.
+CHEAP_ROBUSTNESS = "\n[robustness]\nvertices = false\nmu = false\nmargin_points = 20\n"
+
+
 def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
-    """``design`` with its validation (one frequency, six axes, 2 s of broadband): exit 0,
-    the figures of merit printed, and a report with the nonlinear results and both plots."""
+    """``design`` with its validation (one frequency, six axes, 2 s of broadband) and a
+    cheap robust step: the nonlinear checks pass; the exit code is what the robust
+    verdicts say (1 while the shipped design misses issue 13's margins, 0 once it meets
+    them), each failed requirement printed by name; a report with the nonlinear results and
+    both plots."""
     monkeypatch.setenv("ARIS_CTRL_CACHE", str(job / "cache"))
     text = (DESIGNS / "hinf_default.toml").read_text()
     old_f = "frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]"
@@ -61,10 +69,43 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     short = job / "designs" / "hinf_short.toml"
     short.write_text(text.replace(old_f, "frequencies_hz = [0.1]")
                      .replace("duration_s = 60.0", "duration_s = 2.0")
-                     .replace('name = "hinf_default"', 'name = "hinf_short"'))
-    assert main(["design", str(short), "--quiet"]) == 0
+                     .replace('name = "hinf_default"', 'name = "hinf_short"')
+                     + CHEAP_ROBUSTNESS)
+    code = main(["design", str(short), "--quiet"])
     out = capsys.readouterr().out
-    assert "ISS requirement: worst band margin" in out and "FAILED" not in out
+    assert "ISS requirement: worst band margin" in out
+    merits_ = json.loads((job / "designs" / "out" / "hinf_short_report" / "merits.json"
+                          ).read_text())
+    rows = merits_["robustness"]["requirements"]
+    assert {r["key"] for r in rows} >= {"nominal_input_alpha", "nominal_output_alpha",
+                                        "nominal_loop_gain_db", "nominal_loop_phase_deg",
+                                        "nominal_max_real_part", "nominal_min_damping",
+                                        "nominal_peak_db"}
+    failed = [r for r in rows if not r["passed"]]
+    assert code == (1 if failed else 0)
+    printed = [line for line in out.splitlines() if line.startswith("FAILED: ")]
+    assert len(printed) == len(failed)  # only the robust verdicts fail; each named
+    for r, line in zip(failed, printed, strict=True):
+        assert line.startswith(f"FAILED: robustness, {r['where']}: {r['description']}")
+    # the verdict's input margin is control.disk_margins' own on the files any tool reads
+    # (the judged loop NAME_loop.npz and the gain file), on a dense grid about its minimum
+    import control as ct
+    import numpy as np
+
+    from aris_ctrl.io.gains import read_gain_file
+
+    folder = job / "designs" / "out"
+    K, _ = read_gain_file(folder / "hinf_short.npz")
+    with np.load(folder / "hinf_short_loop.npz", allow_pickle=True) as z:
+        G = ct.ss(z["A"], z["B"], z["C"], z["D"])
+    Gd = ct.sample_system(G, K.dt, method="zoh")
+    L = -(ct.ss(K.A, K.B, K.C, K.D, K.dt) * ct.ss(Gd.A, Gd.B, Gd.C, Gd.D, K.dt))
+    row = next(r for r in rows if r["key"] == "nominal_input_alpha")
+    f0 = merits_["robustness"]["margins"]["sampled"]["input"]["frequency_hz"]
+    f = np.logspace(np.log10(f0) - 0.05, np.log10(min(f0 * 10 ** 0.05, 499.9)), 25)
+    alpha = np.asarray(ct.disk_margins(L, 2 * np.pi * f, skew=0.0, returnall=True)[0])
+    assert alpha.min() == pytest.approx(row["value"], rel=0.02)
+    assert row["passed"] == (row["value"] >= 0.5)
     report = job / "designs" / "out" / "hinf_short_report"
     assert {"requirement.png", "transmissibility.png"} <= {p.name for p in report.iterdir()}
     summary = (report / "summary.md").read_text()
@@ -96,6 +137,9 @@ BAD = [  # (replace this, with that) in lqr_default.toml → the table and key n
     ("frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]", "frequencies_hz = []", "frequencies_hz"),
     ("[limits]", "[limits]\ncolour = 1", "colour"),
     ("delay_samples = 1.0", "delay_samples = -1.0", "delay_samples"),
+    ("[limits]", "[robustness]\nmargin_points = 3\n[limits]", "margin_points"),
+    ("[limits]", "[robustness]\nsamples = -2\n[limits]", "samples"),
+    ("[limits]", "[robustness]\nvertices = 3\n[limits]", "vertices"),
 ]
 
 

@@ -48,7 +48,8 @@ def runs(tmp_path_factory, nominal_plant):
             else:
                 mp.setenv("SOURCE_DATE_EPOCH", epoch)
             folder = tmp_path_factory.mktemp(f"design_{label}")
-            rep = run_design(DESIGN, folder, validate=False, plant=nominal_plant)
+            rep = run_design(DESIGN, folder, validate=False, plant=nominal_plant,
+                             robustness=False)
             rep.times["wall"] = 1.0 + len(out)  # as the command line adds it: differs per run
             write_report(rep, folder.parent / f"{folder.name}_report")
             out[label] = (folder, rep)

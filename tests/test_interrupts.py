@@ -82,3 +82,26 @@ def test_an_interrupt_between_two_gain_files_leaves_none(tmp_path, monkeypatch):
     monkeypatch.setattr(gains, "write_mat", real)
     files = gains.write_gain_files(tmp_path, "probe", K, {"design": "probe"})
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in files)
+
+
+def test_a_signal_a_library_swallows_stops_the_command_at_the_next_step():
+    """CasADi's SWIG conversions and python-control have bare ``except:`` clauses: a
+    SIGTERM landing in one is caught there.  The command still stops, at its next progress
+    step, and the exit code is 143."""
+    import io
+
+    from aris_ctrl.cli.progress import Progress
+
+    prog = Progress(False, 3, stream=io.StringIO())
+    with interrupt.handled_signals():
+        prog.step("one")
+        prog.done()
+        try:  # what a bare except inside a library does to the signal
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        except:  # noqa: E722
+            pass
+        assert interrupt.received() == signal.SIGTERM
+        with pytest.raises(interrupt.Interrupted):
+            prog.step("two")
+    assert interrupt.exit_code() == 143

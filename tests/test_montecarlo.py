@@ -65,7 +65,8 @@ def bundle(tmp_path_factory):
     design = root / "designs" / "mc.toml"
     design.write_text(_design_text(FIXED_MODEL))
     plant = load_or_build(design_model(load_design(design)))
-    rep = run_design(design, out_dir=root / "designs" / "out", validate=False, plant=plant)
+    rep = run_design(design, out_dir=root / "designs" / "out", validate=False, plant=plant,
+                     robustness=False)
     return {"root": root, "design": design, "gains": rep.files[0]}
 
 

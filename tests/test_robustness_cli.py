@@ -26,7 +26,7 @@ def gains(tmp_path_factory, nominal_plant):
 
     out = tmp_path_factory.mktemp("gains")
     plant = load_or_build(design_model(load_design(DESIGN)))
-    rep = run_design(DESIGN, out, validate=False, plant=plant)
+    rep = run_design(DESIGN, out, validate=False, plant=plant, robustness=False)
     return rep.files[0]
 
 

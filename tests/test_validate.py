@@ -101,7 +101,7 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     from aris_ctrl.design.job import run_design
 
     rep = run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
-                     plant=nominal_plant)
+                     plant=nominal_plant, robustness=False)
     assert [f.name for f in rep.files] == ["lqr_default.npz", "lqr_default.mat",
                                            "lqr_default.json", "lqr_default_plant.npz",
                                            "lqr_default_plant.mat", "lqr_default_loop.npz",
@@ -116,7 +116,7 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     assert T.shape == (5, 6) and np.all(T[1] < -20) and np.all(T[3] < -60)
     with pytest.raises(GainFileExistsError):
         run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
-                   plant=nominal_plant)
+                   plant=nominal_plant, robustness=False)
 
 
 def test_dwell_runner_one_loop_many_dwells(nominal_plant, design):

@@ -239,6 +239,8 @@ def _run(argv) -> int:
             if interrupt.received():
                 return _interrupted()
             raise
+    if interrupt.received():  # a signal some library swallowed (a bare ``except:``)
+        return _interrupted()
     return EXIT_OK if code is None else int(code)
 
 

@@ -41,6 +41,7 @@ def register(subparsers) -> None:
                    help="report folder (default: OUT/NAME_report)")
     p.add_argument("--no-validate", action="store_true",
                    help="skip the nonlinear closed-loop validation")
+    p.add_argument("--no-robustness", action="store_true", help=_NO_ROBUSTNESS)
     _common(p)
     p.set_defaults(func=run_design_cmd)
 
@@ -51,6 +52,7 @@ def register(subparsers) -> None:
     v.add_argument("design", metavar="DESIGN.toml", type=_design_file)
     v.add_argument("--stator", metavar="FILE", default=None, type=stator_record_file,
                    help=STATOR_HELP)
+    v.add_argument("--no-robustness", action="store_true", help=_NO_ROBUSTNESS)
     v.add_argument("--quiet", action="store_true", help="no progress messages")
     v.set_defaults(func=run_validate_cmd)
 
@@ -65,6 +67,9 @@ def register(subparsers) -> None:
 
 
 _design_file = input_file((".toml",), "design file")
+_NO_ROBUSTNESS = ("skip the robust analysis (nominal disk and loop-at-a-time margins, the "
+                  "uncertainty set's vertices and samples, μ: the design file's [robustness]) "
+                  "and its requirements")
 
 
 def _bad_argument(name: str, problem: str) -> int:
@@ -77,20 +82,21 @@ def _common(p):
     p.add_argument("--quiet", action="store_true", help="no progress messages")
 
 
-def _job(design, out_dir, force, validate, quiet, stator=None):
+def _job(design, out_dir, force, validate, quiet, stator=None, robustness=None):
     """run_design with the model from the cache; a numerical failure becomes an ArisError
     (exit 1, no traceback)."""
     from ..errors import ArisError
 
     try:
-        return _run_job(design, out_dir, force, validate, quiet, stator)
+        return _run_job(design, out_dir, force, validate, quiet, stator, robustness)
     except RuntimeError as exc:  # CasADi integrator or solver failures
         last = str(exc).strip().splitlines()[-1]
         raise ArisError(f"{design}: the design job failed numerically: {last}") from exc
 
 
-def _run_job(design, out_dir, force, validate, quiet, stator=None):
+def _run_job(design, out_dir, force, validate, quiet, stator=None, robustness=None):
     from ..design.job import run_design
+    from ..design.robust_analysis import analysis_steps
     from ..design.spec import design_model, load_design
     from ..design.stator_record import with_stator_record
     from ..mechanics.plant_cache import load_or_build
@@ -98,20 +104,25 @@ def _run_job(design, out_dir, force, validate, quiet, stator=None):
     spec = with_stator_record(load_design(design), stator)
     do_val = spec.validation.enabled if validate is None else validate
     n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
-    prog = Progress(quiet, 2 + n_val)
+    rs = spec.robustness
+    do_rob = rs.enabled if robustness is None else robustness
+    n_rob = analysis_steps(spec, rs.samples, rs.vertices, rs.mu, rs.continuous) if do_rob else 0
+    prog = Progress(quiet, 2 + n_val + n_rob)
     t0 = time.perf_counter()
 
     def advance(label):
-        prog.step(f"nonlinear validation: {label}")
+        prog.step(label if label.startswith("robustness: ") else
+                  f"nonlinear validation: {label}")
         prog.done()
     try:
         prog.step("model: build or load from cache")
         model = design_model(spec)
         plant = load_or_build(model)
         prog.done()
-        prog.step("synthesis" + (", then the nonlinear validation" if do_val else ""))
+        prog.step("synthesis" + (", then the robust analysis" if do_rob else "")
+                  + (", then the nonlinear validation" if do_val else ""))
         rep = run_design(spec, out_dir, force=force, validate=validate, plant=plant,
-                         progress=advance)
+                         progress=advance, robustness=robustness)
         prog.step("synthesis and gain files")
         prog.done()
     finally:
@@ -139,6 +150,14 @@ def _print_merits(merits: dict) -> None:
     if req:
         print(f"ISS requirement: worst band margin {req['worst_margin_db']:.1f} dB "
               f"({'met' if req['passed'] else 'MISSED'})")
+    rob = merits.get("robustness")
+    if rob:
+        m = rob["members"]
+        n_failed = sum(not r["passed"] for r in rob["requirements"])
+        print(f"robustness ({m['total']} members: nominal, {m['vertices']} vertices, "
+              f"{m['samples']} samples{', μ' if rob.get('mu') else ''}): "
+              + ("every requirement met" if not n_failed else
+                 f"{n_failed} of {len(rob['requirements'])} requirements FAILED"))
     for f in failed_checks(merits):
         print(f"FAILED: {f}")
 
@@ -172,7 +191,7 @@ def run_design_cmd(args) -> int:
             raise ReportExistsError(f"{report_dir} exists (use --force to overwrite)")
         interrupt.expect(*targets, report_dir)
         rep = _job(args.design, out, args.force, False if args.no_validate else None,
-                   args.quiet)
+                   args.quiet, robustness=False if args.no_robustness else None)
         write_report(rep, report_dir, force=args.force)
     except (GainFileExistsError, ReportExistsError) as exc:
         error(str(exc))
@@ -190,7 +209,8 @@ def run_validate_cmd(args) -> int:
     from ..report.report import failed_checks
 
     with tempfile.TemporaryDirectory() as tmp:
-        rep = _job(args.design, tmp, True, True, args.quiet, stator=args.stator)
+        rep = _job(args.design, tmp, True, True, args.quiet, stator=args.stator,
+                   robustness=False if args.no_robustness else None)
     merits = rep.figures_of_merit()
     _print_merits(merits)
     return EXIT_FAILED if failed_checks(merits) else EXIT_OK

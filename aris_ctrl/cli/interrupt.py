@@ -25,7 +25,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["Interrupted", "handled_signals", "received", "exit_code", "expect",
+__all__ = ["Interrupted", "handled_signals", "check", "received", "exit_code", "expect",
            "kept_message", "SIGNALS"]
 
 #: The signals handled, and the exit code each gives (128 + number, the shells' convention).
@@ -40,7 +40,7 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
 
 
-_state = {"signum": None, "outputs": [], "start": 0.0}
+_state = {"signum": None, "outputs": [], "start": 0.0, "active": False}
 
 
 def _handler(signum, frame):
@@ -57,11 +57,21 @@ def handled_signals() -> Iterator[None]:
         yield
         return
     old = {s: signal.signal(s, _handler) for s in SIGNALS}
+    _state["active"] = True
     try:
         yield
     finally:
+        _state["active"] = False
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def check() -> None:
+    """Raise :class:`Interrupted` again if a signal came within the block: a library that
+    caught the first one (CasADi's SWIG conversions and python-control have bare
+    ``except:`` clauses) cannot make the command run on.  Called at every progress step."""
+    if _state["active"] and _state["signum"] is not None:
+        raise Interrupted(_state["signum"])
 
 
 def received() -> int | None:

@@ -54,7 +54,12 @@ class Progress:
                 self.bar = None
 
     def step(self, text: str) -> None:
-        """The step now under way is ``text`` (redraws the bar; no line in a log)."""
+        """The step now under way is ``text`` (redraws the bar; no line in a log).  A
+        signal received earlier and swallowed by a library stops the command here
+        (:func:`aris_ctrl.cli.interrupt.check`)."""
+        from . import interrupt
+
+        interrupt.check()
         self.text = text
         if self.bar is not None:
             self.bar.set_description_str(text)
@@ -62,6 +67,9 @@ class Progress:
 
     def done(self, steps: int = 1) -> None:
         """The step under way has finished (``steps`` of the total; one line in a log)."""
+        from . import interrupt
+
+        interrupt.check()
         self.n += steps
         if self.bar is not None:
             self.bar.update(steps)

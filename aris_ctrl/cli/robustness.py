@@ -295,7 +295,7 @@ def run(args) -> int:
     if not gains.exists():
         if not args.quiet:
             print(f"no gain file {gains}: designing first", file=sys.stderr)
-        run_design(spec.path, gains.parent, force=False, validate=False)
+        run_design(spec.path, gains.parent, force=False, validate=False, robustness=False)
     try:
         Kd, _prov = read_gain_file(gains)
     except (OSError, ValueError, KeyError) as exc:

@@ -2,7 +2,9 @@
 
 Model → plant → linearization → design plant → synthesis (and the ``compare`` methods) →
 discretization and the sampled loop's stability → linear transmissibility and stability
-margins → nonlinear validation and the ISS requirement → gain files
+margins → the robust analysis and the requirements of issue 13 (:mod:`aris_ctrl.design.
+robust_analysis`: nominal disk and loop-at-a-time margins, the uncertainty set's vertices
+and samples, μ) → nonlinear validation and the ISS requirement → gain files
 (:mod:`aris_ctrl.io.gains`).
 """
 
@@ -28,7 +30,8 @@ from .methods import method_options, output_feedback_methods
 from .plant import write_matrices
 from .spec import DesignSpec, design_model, design_plant, load_design
 
-__all__ = ["DesignReport", "run_design", "output_paths", "write_loop_files"]
+__all__ = ["DesignReport", "run_design", "output_paths", "write_loop_files",
+           "robustness_summary"]
 
 
 @dataclass
@@ -51,6 +54,9 @@ class DesignReport:
         radius.
     validation, requirement : optional
         The nonlinear validation and the ISS requirement check (when run).
+    robustness : dict, optional
+        The robust analysis (:func:`aris_ctrl.design.robust_analysis.robustness_analysis`)
+        when run; its ``requirements`` are the verdicts.
     comparisons : dict
         Method → SynthesisResult of the design's ``compare`` methods that succeeded.
     files : list of Path
@@ -68,6 +74,7 @@ class DesignReport:
     margins: dict
     validation: object | None = None
     requirement: object | None = None
+    robustness: dict | None = None
     comparisons: dict = field(default_factory=dict)
     files: list = field(default_factory=list)
     times: dict = field(default_factory=dict)
@@ -82,11 +89,19 @@ class DesignReport:
             out["validation"] = self.validation.summary()
         if self.requirement is not None:
             out["requirement"] = self.requirement.summary()
+        if self.robustness is not None:
+            out["robustness"] = robustness_summary(self.robustness)
         return jsonable(out)
+
+    def failed_requirements(self) -> list[dict]:
+        """The robust analysis's failed requirements (empty when it passed or did not run)."""
+        if self.robustness is None:
+            return []
+        return [r for r in self.robustness["requirements"] if not r["passed"]]
 
 
 def run_design(design, out_dir=None, force: bool = False, validate: bool | None = None,
-               plant=None, progress=None) -> DesignReport:
+               plant=None, progress=None, robustness: bool | None = None) -> DesignReport:
     """Do the whole job for one design file.
 
     Load the model (with the design's stiffness and umbilicals), build and linearize the
@@ -109,7 +124,12 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
         A plant already built for the same model file (saves ~1 s).
     progress : callable, optional
         ``progress(label)`` after each validation run (see
-        :func:`aris_ctrl.design.validate.validate_design`).
+        :func:`aris_ctrl.design.validate.validate_design`) and each step of the robust
+        analysis (labels ``robustness: …``;
+        :func:`~aris_ctrl.design.robust_analysis.analysis_steps` of them).
+    robustness : bool, optional
+        Override the design file's ``[robustness] enabled``: the robust analysis
+        (:class:`~aris_ctrl.design.spec.RobustnessSpec` says which members and grids).
 
     Returns
     -------
@@ -136,15 +156,19 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
     trans = _transmissibility(spec, dp, Kc, Kd)
     margins = stability_margins(dp, Kd)
     margins["sampled_spectral_radius"] = rho
+    Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
+                     outputs=list(dp.command_names))
     report = DesignReport(spec=spec, design_plant=dp, result=res, controller=Kc,
                           controller_d=Kd, transmissibility=trans, margins=margins,
                           comparisons=comparisons, times=times)
+    if spec.robustness.enabled if robustness is None else robustness:
+        t3 = time.perf_counter()
+        report.robustness = _robust(spec, dp, Kc, Kd_named, model, plant, progress)
+        times["robustness"] = time.perf_counter() - t3
     if spec.validation.enabled if validate is None else validate:
         t2 = time.perf_counter()
         _validate(report, plant, model, progress)
         times["validation"] = time.perf_counter() - t2
-    Kd_named = ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, Kd.dt, inputs=list(dp.measurement_names),
-                     outputs=list(dp.command_names))
     report.files = write_gain_files(out_dir, spec.name, Kd_named,
                                     strip_volatile(_provenance(report, model)), force=force)
     report.files += dp.export(out_dir / f"{spec.name}_plant", controller=res.controller,
@@ -213,6 +237,43 @@ def _transmissibility(spec: DesignSpec, dp, Kc, Kd) -> dict:
                                 ).tolist()}
 
 
+def _robust(spec: DesignSpec, dp, Kc, Kd, model, plant, progress) -> dict:
+    """The robust analysis as the design file's ``[robustness]`` asks for it."""
+    from .robust_analysis import robustness_analysis
+
+    rs = spec.robustness
+
+    def step(label):
+        if progress is not None:
+            progress(f"robustness: {label}")
+    return robustness_analysis(spec, dp, Kc, Kd, model=model, plant=plant,
+                               n_samples=rs.samples, vertices=rs.vertices, mu=rs.mu,
+                               mu_points=rs.mu_points, margin_points=rs.margin_points,
+                               continuous=rs.continuous, progress=step)
+
+
+def robustness_summary(rob: dict) -> dict:
+    """What the summary, the report and the gain file's provenance record of a robust
+    analysis (:func:`~aris_ctrl.design.robust_analysis.robustness_analysis`): the verdicts,
+    the nominal margins (without their curves), the worst case of each metric with its
+    parameter vector, μ's peaks, the members and the times."""
+    S, mu = rob["sampled"], rob["mu"]
+    margins = {k: {kk: vv for kk, vv in m.items() if kk != "curves"}
+               for k, m in rob["margins"].items()}
+    out = {"passed": all(r["passed"] for r in rob["requirements"]),
+           "requirements": rob["requirements"], "margins": margins,
+           "worst": S.worst, "parameters": list(S.names),
+           "members": {"total": len(S.records),
+                       "vertices": sum(r["kind"] == "vertex" for r in S.records),
+                       "samples": sum(r["kind"] == "sample" for r in S.records)},
+           "uncertainty": rob["uncertainty"], "times_s": rob["times_s"]}
+    if mu is not None:
+        out["mu"] = {k: mu[k] for k in ("rs_peak", "rs_peak_hz", "rs_margin", "rp_peak",
+                                        "rp_peak_hz") if k in mu}
+        out["mu"]["parameters"] = [p["name"] for p in mu["parameters"]]
+    return out
+
+
 def _validate(report: DesignReport, plant, model, progress) -> None:
     """The nonlinear validation and, on its broadband run, the ISS requirement."""
     from .requirements import check_requirement
@@ -258,6 +319,11 @@ def _provenance(report: DesignReport, model) -> dict:
         prov["validation"] = report.validation.summary()
     if report.requirement is not None:
         prov["requirement"] = report.requirement.summary()
+    if report.robustness is not None:
+        rob = robustness_summary(report.robustness)
+        prov["robustness"] = {k: rob[k] for k in ("passed", "requirements", "members",
+                                                  "uncertainty")}
+        prov["robustness"]["mu"] = rob.get("mu")
     return prov
 
 

@@ -51,13 +51,14 @@ def design_loop(spec, Kd, plant=None) -> dict:
     return {"model": model, "plant": plant, "dp": dp, "Kc": Kc, "Kd": Kd}
 
 
-def analysis_steps(spec, n_samples=None, vertices: bool = True, mu: bool = True) -> int:
+def analysis_steps(spec, n_samples=None, vertices: bool = True, mu: bool = True,
+                   continuous: bool = True) -> int:
     """How many ``progress`` calls :func:`robustness_analysis` makes."""
     from .uncertainty import UncertaintySet
 
     n = spec.uncertainty.samples if n_samples is None else int(n_samples)
     nv = len(UncertaintySet.from_spec(spec).vertices()) if vertices else 0
-    return 3 + 1 + nv + n + (1 if mu else 0)
+    return 2 + int(continuous) + 1 + nv + n + int(mu)
 
 
 def passive_transmissibility_db(dp, freqs_hz) -> np.ndarray:
@@ -76,7 +77,8 @@ def passive_transmissibility_db(dp, freqs_hz) -> np.ndarray:
 
 def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
                         vertices: bool = True, mu: bool = True, mu_points: int = 40,
-                        margin_points: int = 300, progress=None) -> dict:
+                        margin_points: int = 300, continuous: bool = True,
+                        progress=None) -> dict:
     """Nominal margins (sampled and continuous loop), the sampled set, μ and the verdicts.
 
     Parameters
@@ -97,6 +99,8 @@ def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
         The structured singular value (robust stability and performance).
     mu_points, margin_points : int
         Frequencies of μ (plus ω = 0) and of the nominal disk margins.
+    continuous : bool
+        Also the continuous loop's nominal margins (``margins["continuous"]``).
     progress : callable, optional
         ``progress(label)`` after each step (:func:`analysis_steps` of them).
 
@@ -125,8 +129,9 @@ def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
     nyq = 0.5 / float(Kd.dt)
     margins = {"sampled": mg.loop_margins(Gu, Kd, n=margin_points)}
     step("nominal margins, sampled loop")
-    margins["continuous"] = mg.loop_margins(Gu, Kc, n=margin_points, f_max=nyq)
-    step("nominal margins, continuous loop")
+    if continuous:
+        margins["continuous"] = mg.loop_margins(Gu, Kc, n=margin_points, f_max=nyq)
+        step("nominal margins, continuous loop")
     times["nominal_margins"] = time.perf_counter() - t0
     uset = UncertaintySet.from_spec(spec, model)
     sampled = R.sampled_analysis(spec, dp, Kc, Kd, model=model, uset=uset,

@@ -45,6 +45,12 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   sample periods; ``pose_translation`` ft, ``pose_rotation`` rad) and the
                   robust analysis's ``samples``, ``seed``, ``sequence``, ``vertices`` — units
                   and defaults in :mod:`aris_ctrl.uncertainty`.
+``[robustness]``  the design job's robust-analysis step (:class:`RobustnessSpec`):
+                  ``enabled`` (default true; ``--no-robustness`` skips it), ``vertices``
+                  (true: the corners of ``[uncertainty] vertices``), ``samples`` (quasi-random
+                  samples of the set, default 0), ``mu`` (the structured singular value),
+                  ``mu_points``, ``margin_points`` (frequencies), ``continuous`` (also the
+                  continuous loop's nominal margins).
 """
 
 from __future__ import annotations
@@ -61,8 +67,8 @@ from .plant import ActuatorData, DisturbanceData, SensorData, Weights
 from .uncertainty import TABLE_KEYS as UNCERTAINTY_KEYS
 from .uncertainty import UncertaintySpec, parse_table
 
-__all__ = ["METHODS", "DesignSpec", "ValidationSpec", "load_design", "designs_dir", "design_model",
-           "design_plant"]
+__all__ = ["METHODS", "DesignSpec", "ValidationSpec", "RobustnessSpec", "load_design",
+           "designs_dir", "design_model", "design_plant"]
 
 #: Synthesis methods a design file may name (:data:`aris_ctrl.design.methods.METHOD_NAMES`).
 METHODS = METHOD_NAMES
@@ -82,6 +88,38 @@ class ValidationSpec:
     spectrum: str = "iss"
     spectrum_factor: float = 10.0
     output_rate_hz: float = 200.0
+
+
+@dataclass(frozen=True)
+class RobustnessSpec:
+    """The design job's robust-analysis step (``[robustness]``): which members of the
+    uncertainty set and how fine the grids (the cost is one exact linearization and one
+    disk-margin sweep per member, ``ab13md`` per frequency for μ).
+
+    Attributes
+    ----------
+    enabled : bool
+    vertices : bool
+        The corners over ``[uncertainty] vertices`` (16 with the defaults).
+    samples : int
+        Quasi-random samples of the set besides the corners.
+    mu : bool
+        Robust stability and performance μ (the parametric LFT).
+    mu_points : int
+        Frequencies of μ (plus ω = 0).
+    margin_points : int
+        Frequencies of the nominal disk margins (1e-4 Hz to Nyquist, refined at the minimum).
+    continuous : bool
+        Also the continuous loop's nominal margins (the requirements judge the sampled one).
+    """
+
+    enabled: bool = True
+    vertices: bool = True
+    samples: int = 0
+    mu: bool = True
+    mu_points: int = 8
+    margin_points: int = 60
+    continuous: bool = False
 
 
 @dataclass(frozen=True)
@@ -108,6 +146,7 @@ class DesignSpec:
     synthesis: dict = field(default_factory=dict)
     validation: ValidationSpec = field(default_factory=ValidationSpec)
     uncertainty: UncertaintySpec = field(default_factory=UncertaintySpec)
+    robustness: RobustnessSpec = field(default_factory=RobustnessSpec)
 
     @property
     def sample_time(self) -> float:
@@ -328,7 +367,7 @@ def load_design(path) -> DesignSpec:
     raw, rd.doc = rd.read()
     doc = rd.doc
     top = {"design", "actuators", "sensors", "disturbance", "weights", "limits", "synthesis",
-           "validation", "uncertainty"}
+           "validation", "uncertainty", "robustness"}
     for k in doc:
         if k not in top:
             rd.fail(None, k, f"a known table ({', '.join(sorted(top))})")
@@ -347,6 +386,7 @@ def load_design(path) -> DesignSpec:
     val = _validation(rd, path)
 
     uncertainty = parse_table(rd, rd.section("uncertainty", UNCERTAINTY_KEYS))
+    robustness = _robustness(rd)
 
     return DesignSpec(
         path=path, sha256=hashlib.sha256(raw).hexdigest(),
@@ -358,7 +398,33 @@ def load_design(path) -> DesignSpec:
                                  choices=("tustin", "zoh")),
         compare=tuple(compare), actuators=act, sensors=sens, disturbance=dist,
         weights=weights, rattle_space=rattle, force_limit=flim, synthesis=synthesis,
-        validation=val, uncertainty=uncertainty)
+        validation=val, uncertainty=uncertainty, robustness=robustness)
+
+
+def _robustness(rd: _Reader) -> RobustnessSpec:
+    """``[robustness]``: the design job's robust-analysis step (defaults:
+    :class:`RobustnessSpec`)."""
+    t = rd.section("robustness", {"enabled", "vertices", "samples", "mu", "mu_points",
+                                  "margin_points", "continuous"})
+    d = RobustnessSpec()
+    out = RobustnessSpec(
+        enabled=rd.boolean(t, "robustness", "enabled", d.enabled),
+        vertices=rd.boolean(t, "robustness", "vertices", d.vertices),
+        samples=int(rd.number(t, "robustness", "samples", d.samples, nonneg=True,
+                              integer=True)),
+        mu=rd.boolean(t, "robustness", "mu", d.mu),
+        mu_points=int(rd.number(t, "robustness", "mu_points", d.mu_points, positive=True,
+                                integer=True)),
+        margin_points=int(rd.number(t, "robustness", "margin_points", d.margin_points,
+                                    positive=True, integer=True)),
+        continuous=rd.boolean(t, "robustness", "continuous", d.continuous))
+    if out.margin_points < 10:
+        rd.fail("robustness", "margin_points", "an integer ≥ 10 (frequencies)")
+    if out.mu_points < 2:
+        rd.fail("robustness", "mu_points", "an integer ≥ 2 (frequencies)")
+    if out.samples > 100000:
+        rd.fail("robustness", "samples", "an integer ≤ 100000")
+    return out
 
 
 def design_model(spec: DesignSpec):

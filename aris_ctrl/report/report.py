@@ -16,6 +16,7 @@ from ..errors import ArisError
 from ..files import atomic_dir
 
 __all__ = ["write_report", "reproducible_merits", "ReportExistsError", "failed_checks",
+           "requirement_line",
            "plot_transmissibility", "summary_markdown", "isolation_targets"]
 
 
@@ -89,7 +90,26 @@ def failed_checks(merits: dict) -> list[str]:
     req = merits.get("requirement")
     if req is not None and not req.get("passed", True):
         out.append(f"ISS requirement missed (worst band margin {req['worst_margin_db']:.1f} dB)")
+    out += [requirement_line(r) for r in (merits.get("robustness") or {}).get("requirements", [])
+            if not r["passed"]]
     return out
+
+
+def _g(v, nd=4):
+    if isinstance(v, bool) or v is None:
+        return {True: "yes", False: "no", None: "—"}[v]
+    if isinstance(v, int | float):
+        return f"{v:.{nd}g}" if np.isfinite(v) else str(v)
+    return str(v)
+
+
+def requirement_line(r: dict) -> str:
+    """One line for a robust-analysis requirement row
+    (:func:`aris_ctrl.design.robustness.check_requirements`): which, the value, the limit,
+    where."""
+    at = f" at {r['at']}" if r.get("at") else ""
+    lim = "" if r.get("limit") is None else f" (limit {_g(r['limit'])})"
+    return f"robustness, {r['where']}: {r['description']} {_g(r['value'])}{lim}{at}"
 
 
 def _transmissibility_table(merits: dict, loop: str = "continuous") -> list[str]:
