@@ -16,8 +16,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from . import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, error, interrupt
 from .checks import STATOR_HELP, input_file, integer, output_folder, stator_record_file
 from .progress import Progress
@@ -99,75 +97,24 @@ def _jsonable(v):
 
 
 def _plots(res: dict, out: Path) -> list[str]:
-    import matplotlib
+    """The pictures (:mod:`aris_ctrl.report.robustness`, as the design report draws them)."""
+    from ..report import robustness as RB
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..conventions import AXES
-
-    name = res["spec"].name
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for loop, ls in (("sampled", "-"), ("continuous", "--")):
-        c = res["margins"][loop]["curves"]
-        ax.semilogx(c["freqs_hz"], c["input_alpha"], ls, color="C0",
-                    label=f"input (coil commands), {loop}")
-        ax.semilogx(c["output_freqs_hz"], c["output_alpha"], ls, color="C1",
-                    label=f"output (measurements), {loop}")
-    ax.axhline(0.5, color="C0", ls=":", lw=1)
-    ax.axhline(0.3, color="C1", ls=":", lw=1)
-    ax.set_ylim(0, 2.05)
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("balanced disk margin α")
-    ax.set_title(f"{name}: multiloop disk margin (control.disk_margins)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "disk_margin.png", dpi=110)
-    plt.close(fig)
-
-    mu = res["mu"]
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    f = np.asarray(mu["freqs_hz"])
-    f_plot = np.where(f > 0, f, f[1] / 3 if len(f) > 1 else 1e-5)
-    ax.semilogx(f_plot, mu["mu_rs"], "o-", ms=3, label="robust stability μ (upper bound)")
-    ax.semilogx(f_plot, mu["mu_rp"], "s-", ms=3, label="robust performance μ (requirement "
-                                                       "weight)")
-    ax.axhline(1.0, color="k", lw=1)
-    ax.set_xlabel("frequency (Hz; the first point is ω = 0)")
-    ax.set_ylabel("μ")
-    ax.set_title(f"{name}: μ over the parametric uncertainty (slycot ab13md)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "mu.png", dpi=110)
-    plt.close(fig)
-
-    S = res["sampled"]
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
-    for j, (ax, a) in enumerate(zip(axes.ravel(), AXES, strict=True)):
-        ax.fill_between(S.freqs_hz, S.envelope_db["min"][:, j], S.envelope_db["max"][:, j],
-                        color="C0", alpha=0.25, lw=0, label="envelope over the set")
-        ax.semilogx(S.freqs_hz, S.envelope_db["nominal"][:, j], color="C0", lw=1.5,
-                    label="nominal (sampled loop)")
-        ax.semilogx(S.freqs_hz, res["passive_db"][:, j], color="0.4", lw=1, ls="--",
-                    label="open loop (passive)")
-        for fz, lim in ((0.1, -20), (10.0, -60)):
-            ax.plot([fz], [lim], "v", color="C3")
-        ax.axhline(6, color="C3", ls=":", lw=1)
-        ax.set_title(a)
-        ax.set_ylim(-120, 20)
-        ax.grid(True, which="both", alpha=0.3)
-        if j % 3 == 0:
-            ax.set_ylabel("transmissibility (dB)")
-        if j >= 3:
-            ax.set_xlabel("frequency (Hz)")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"{name}: stator → flotor acceleration over {len(S.records)} members")
-    fig.tight_layout()
-    fig.savefig(out / "transmissibility.png", dpi=110)
-    plt.close(fig)
-    return ["disk_margin.png", "mu.png", "transmissibility.png"]
+    name, S = res["spec"].name, res["sampled"]
+    RB.plot_disk_margins(res["margins"], name, path=out / "disk_margin.png")
+    pngs = ["disk_margin.png"]
+    if res["mu"] is not None:
+        RB.plot_mu(res["mu"], name, path=out / "mu.png")
+        pngs.append("mu.png")
+    lin = {"freqs_hz": list(res["spec"].validation.frequencies_hz)}
+    curves = RB.dense_transmissibility(res["dp"], res["Kd"], extra_hz=lin["freqs_hz"])
+    lin["discrete"] = [curves["closed_db"][list(curves["freqs_hz"]).index(f)]
+                       for f in lin["freqs_hz"]]
+    RB.plot_transmissibility_dense(
+        curves, f"{name} over {len(S.records)} members", linear_db=lin,
+        envelope={"freqs_hz": S.freqs_hz, "min": S.envelope_db["min"],
+                  "max": S.envelope_db["max"]}, path=out / "transmissibility.png")
+    return pngs + ["transmissibility.png"]
 
 
 def _fmt(v, nd=3):
@@ -179,57 +126,14 @@ def _fmt(v, nd=3):
 
 
 def summary_markdown(res: dict, pngs=()) -> str:
-    """The robustness summary as Markdown."""
-    from ..design.margins import alpha_to_gain_db, alpha_to_phase_deg
+    """The robustness summary as Markdown (the tables of
+    :func:`aris_ctrl.report.robustness.robustness_markdown`, and the nonlinear run at the
+    worst member when it ran)."""
+    from ..design.job import robustness_summary
+    from ..report.robustness import robustness_markdown
 
-    spec, mgs, S, mu = res["spec"], res["margins"], res["sampled"], res["mu"]
-    L = [f"# Robustness: {spec.name}", "",
-         "Loop convention u = K y; L_in = −K G (coil commands), L_out = −G K (measurements). "
-         "Disk margins: `control.disk_margins`, balanced (skew 0); gain/phase margins: "
-         "`control.stability_margins`, loop at a time (others closed).", "",
-         "## Nominal margins", "",
-         "| loop | α input | at (Hz) | α output | at (Hz) | worst gain margin (coil) | "
-         "worst phase margin (coil) | S-based α (min σ(I+L_in)) |",
-         "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for loop in ("sampled", "continuous"):
-        m = mgs[loop]
-        wl = m["worst_loop"]
-        a = m["input"]["alpha"]
-        L.append(f"| {loop} | {_fmt(a)} (±{_fmt(alpha_to_gain_db(a), 2)} dB"
-                 f", ±{_fmt(alpha_to_phase_deg(a), 2)}°) | "
-                 f"{_fmt(m['input']['frequency_hz'])} | {_fmt(m['output']['alpha'])} | "
-                 f"{_fmt(m['output']['frequency_hz'])} | {_fmt(wl['gain_margin_db'])} dB "
-                 f"({wl['gain_channel']}) | {_fmt(wl['phase_margin_deg'])}° "
-                 f"({wl['phase_channel']}) | {_fmt(m['s_based_input']['s_based_alpha'])} |")
-    L += ["", "Loop at a time, sampled loop:", "",
-          "| coil | disk α | gain margin (dB) | at (Hz) | phase margin (°) | at (Hz) |",
-          "|---|---:|---:|---:|---:|---:|"]
-    for lm in mgs["sampled"]["loops"]:
-        L.append(f"| {lm['channel']} | {_fmt(lm['disk_alpha'])} | {_fmt(lm['gain_margin_db'])}"
-                 f" | {_fmt(lm['gain_margin_frequency_hz'])} | {_fmt(lm['phase_margin_deg'])} "
-                 f"| {_fmt(lm['phase_margin_frequency_hz'])} |")
-    L += ["", f"## Sampled uncertainty set ({len(S.records)} members: nominal, "
-          f"{sum(r['kind'] == 'vertex' for r in S.records)} vertices, "
-          f"{sum(r['kind'] == 'sample' for r in S.records)} samples)", "",
-          "| metric | worst | member | axis |", "|---|---:|---|---|"]
-    for w in S.worst.values():
-        L.append(f"| {w['label']} | {_fmt(w['value'], 4)} | {w['kind']} {w['index']} | "
-                 f"{w.get('axis', '')} |")
-    L += ["", "Parameter vectors of the worst cases:", ""]
-    names = list(S.names)
-    L.append("| metric | " + " | ".join(names) + " |")
-    L.append("|---|" + "---:|" * len(names))
-    for key, w in S.worst.items():
-        L.append(f"| {key} | " + " | ".join(_fmt(w["theta"][n], 3) for n in names) + " |")
-    L += ["", "## μ (structured singular value, upper bound, slycot ab13md; continuous loop)",
-          "",
-          f"Real parameters pulled out as an LFT: {', '.join(p['name'] for p in mu['parameters'])}"
-          f" ({len(mu['blocks'])} real scalars: each component its own δ, a superset of the "
-          "box).", "",
-          f"- robust stability: peak μ = {_fmt(mu['rs_peak'], 4)} at {_fmt(mu['rs_peak_hz'])} Hz "
-          f"→ guaranteed stable for the box scaled by {_fmt(mu['rs_margin'], 4)}",
-          f"- robust performance (requirement weight): peak μ = {_fmt(mu['rp_peak'], 4)} at "
-          f"{_fmt(mu['rp_peak_hz'])} Hz", ""]
+    L = [f"# Robustness: {res['spec'].name}", ""]
+    L += robustness_markdown(robustness_summary(res))
     nl = res.get("nonlinear")
     if nl:
         req, m = nl["requirement"], nl["margins"]
@@ -242,13 +146,7 @@ def summary_markdown(res: dict, pngs=()) -> str:
               f"{_fmt(m['max_gap_ft'], 4)} ft (rattle margin {_fmt(m['rattle_margin'], 3)}); "
               f"largest coil force {_fmt(m['max_force_lbf'], 4)} lbf (force margin "
               f"{_fmt(m['force_margin'], 3)}).", ""]
-    L += ["## Requirements", "", "| requirement | value | limit | at | passed |",
-          "|---|---:|---:|---|---|"]
-    for r in res["requirements"]:
-        L.append(f"| {r['where']}: {r['description']} | {_fmt(r['value'], 4)} | "
-                 f"{_fmt(r['limit'])} | {r['at'] or ''} | "
-                 f"{'yes' if r['passed'] else '**no**'} |")
-    L += ["", "## Times (s)", "", "```", json.dumps(_jsonable(res["times_s"]), indent=1), "```",
+    L += ["## Times (s)", "", "```", json.dumps(_jsonable(res["times_s"]), indent=1), "```",
           ""]
     L += [f"![{p}]({p})" for p in pngs] + [""]
     return "\n".join(L)

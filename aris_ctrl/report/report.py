@@ -15,9 +15,9 @@ from ..conventions import PASS_THROUGH_DB, TARGETS_DB
 from ..errors import ArisError
 from ..files import atomic_dir
 
-__all__ = ["write_report", "reproducible_merits", "ReportExistsError", "failed_checks",
-           "requirement_line",
-           "plot_transmissibility", "summary_markdown", "isolation_targets"]
+__all__ = ["write_report", "write_plots", "reproducible_merits", "ReportExistsError",
+           "failed_checks", "requirement_line", "plot_transmissibility", "summary_markdown",
+           "isolation_targets"]
 
 
 class ReportExistsError(ArisError):
@@ -173,6 +173,42 @@ def reproducible_merits(merits: dict) -> dict:
     return strip_volatile({**merits, "files": [stable_path(f) for f in merits.get("files", [])]})
 
 
+def write_plots(report, merits: dict, folder) -> list[str]:
+    """The design's pictures in ``folder``: ``transmissibility.png`` (the dense curve, the
+    passive plant, the envelope over the uncertainty set when the robust analysis ran, the
+    dwells as markers), ``loop_shapes.png`` (S, T, KS against the inverse weights) and,
+    with the robust analysis, ``disk_margin.png`` and ``mu.png``.  Returns their names."""
+    from . import robustness as RB
+
+    folder = Path(folder)
+    dp, name, rob = report.design_plant, report.spec.name, report.robustness
+    lin = merits["transmissibility_linear_db"]
+    curves = RB.dense_transmissibility(dp, report.controller_d, extra_hz=lin["freqs_hz"])
+    val = merits.get("validation") or {}
+    nonlin = None
+    if val.get("nonlinear_db"):
+        nonlin = {"freqs_hz": val["freqs_hz"], **val["nonlinear_db"]}
+    env = None
+    if rob is not None:
+        S = rob["sampled"]
+        env = {"freqs_hz": S.freqs_hz, "min": S.envelope_db["min"], "max": S.envelope_db["max"]}
+    RB.plot_transmissibility_dense(curves, name, linear_db=lin, nonlinear_db=nonlin,
+                                   envelope=env, path=folder / "transmissibility.png")
+    pngs = ["transmissibility.png"]
+    res = report.result
+    if res.controller is not None and not res.state_feedback:
+        shapes = RB.loop_shapes(dp, res.controller, gamma=res.hinf)
+        RB.plot_loop_shapes(shapes, name, path=folder / "loop_shapes.png")
+        pngs.append("loop_shapes.png")
+    if rob is not None:
+        RB.plot_disk_margins(rob["margins"], name, path=folder / "disk_margin.png")
+        pngs.append("disk_margin.png")
+        if rob["mu"] is not None:
+            RB.plot_mu(rob["mu"], name, path=folder / "mu.png")
+            pngs.append("mu.png")
+    return pngs
+
+
 def write_report(report, out_dir, force: bool = False) -> Path:
     """Write ``out_dir`` (PNG plots, ``summary.md``, ``merits.json``) for a
     :class:`aris_ctrl.design.job.DesignReport`.
@@ -184,8 +220,7 @@ def write_report(report, out_dir, force: bool = False) -> Path:
         raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
     merits = reproducible_merits(report.figures_of_merit())
     with atomic_dir(out_dir) as tmp:
-        plot_transmissibility(merits, tmp / "transmissibility.png")
-        pngs = ["transmissibility.png"]
+        pngs = write_plots(report, merits, tmp)
         if report.requirement is not None:
             from ..design.requirements import plot_requirement
 
@@ -232,6 +267,11 @@ def summary_markdown(m: dict, pngs: list[str]) -> str:
             lines.append(f"| {fc:.3g} | {lim:.3g} | " + " / ".join(f"{v:.3g}" for v in rms)
                          + f" | {min(mar):.1f} |")
         lines.append("")
+    if m.get("robustness"):
+        from .robustness import robustness_markdown
+
+        lines += ["## Robustness (issue 13): margins, the uncertainty set, μ", ""]
+        lines += robustness_markdown(m["robustness"], level=3)
     val = m.get("validation") or {}
     rob = val.get("robustness") or {}
     if rob:
