@@ -19,21 +19,41 @@
 # (`aris-design robustness DESIGN.toml` does all of it with more samples and finer grids.)
 
 # %%
+import dataclasses
 import tempfile
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from aris_ctrl.design import margins as mg
 from aris_ctrl.design import robustness as R
-from aris_ctrl.design.spec import designs_dir
 from aris_ctrl.design.job import run_design
+from aris_ctrl.design.spec import RobustnessSpec, designs_dir, load_design
 from aris_ctrl.design.uncertainty import UncertaintySet
+from aris_ctrl.report import robustness as RB
+from aris_ctrl.report.report import failed_checks
 
-rep = run_design(designs_dir() / "hinf_default.toml", Path(tempfile.mkdtemp()), validate=False)
-dp, Kc, Kd, spec = rep.design_plant, rep.controller, rep.controller_d, rep.spec
+# the design job with a small robust step: the nominal margins and 3 quasi-random members of
+# the uncertainty set (the design file's default: the 16 vertices and μ)
+spec = dataclasses.replace(load_design(designs_dir() / "hinf_default.toml"),
+                           robustness=RobustnessSpec(vertices=False, samples=3, mu=False,
+                                                     margin_points=40))
+rep = run_design(spec, Path(tempfile.mkdtemp()), validate=False)
+dp, Kc, Kd = rep.design_plant, rep.controller, rep.controller_d
 Gu = R.loop_plant(dp.analysis_plant(), dp)  # coil commands (A) → measurements
+for line in failed_checks(rep.figures_of_merit()):
+    print("FAILED:", line)
+
+# %% [markdown]
+# The transmissibility as the report draws it: the nominal sampled loop's continuous curve,
+# the envelope over the members of the set behind it, the passive plant.
+
+# %%
+S = rep.robustness["sampled"]
+lin = rep.transmissibility
+curves = RB.dense_transmissibility(dp, Kd, extra_hz=lin["freqs_hz"])
+RB.plot_transmissibility_dense(curves, spec.name, linear_db=lin, envelope={
+    "freqs_hz": S.freqs_hz, "min": S.envelope_db["min"], "max": S.envelope_db["max"]})
 
 # %% [markdown]
 # ## Disk margins at the plant input, sampled loop
@@ -46,10 +66,7 @@ print(f"multiloop input α = {mi['alpha']:.3f} at {mi['frequency_hz']:.3g} Hz "
 for lm in m["loops"]:
     print(f"{lm['channel']}: disk α {lm['disk_alpha']:.2f}, GM {lm['gain_margin_db']:.1f} dB, "
           f"PM {lm['phase_margin_deg']:.0f}°")
-fig, ax = plt.subplots()
-ax.semilogx(m["curves"]["freqs_hz"], m["curves"]["input_alpha"])
-ax.axhline(0.5, ls=":", color="C3")
-ax.set(xlabel="frequency (Hz)", ylabel="balanced disk margin α", title="input, sampled loop")
+RB.plot_disk_margins({"sampled": m}, spec.name)
 # The multiloop margin can only be smaller than the smallest loop-at-a-time one:
 assert m["input"]["alpha"] <= min(lm["disk_alpha"] for lm in m["loops"]) + 1e-9
 
@@ -81,10 +98,7 @@ f = np.r_[0.0, np.logspace(-4, 2.5, 10)]
 mu = R.mu_analysis(lft, f, performance=False)
 print(f"μ peak {mu['rs_peak']:.2f} at {mu['rs_peak_hz']:.3g} Hz → stable for the box × "
       f"{mu['rs_margin']:.2f}")
-fig, ax = plt.subplots()
-ax.semilogx(np.where(f > 0, f, 3e-5), mu["mu_rs"], "o-")
-ax.axhline(1, color="k", lw=1)
-ax.set(xlabel="frequency (Hz; first point ω = 0)", ylabel="μ (upper bound)")
+RB.plot_mu(mu, spec.name)
 
 # %% [markdown]
 # The guarantee against a sampled check: raise every coil's gain together until the
