@@ -23,8 +23,7 @@ from pathlib import Path
 
 from aris_ctrl.design.spec import RobustnessSpec, designs_dir, load_design
 from aris_ctrl.design.job import run_design
-from aris_ctrl.report import robustness as RB
-from aris_ctrl.report.report import failed_checks
+from aris_ctrl.report.report import design_figures, failed_checks
 
 # the job's robust step, cheap here: the nominal margins only (the design file's default
 # adds the 16 vertices of the uncertainty box and μ; notebook 06 and `aris-design
@@ -41,21 +40,17 @@ for line in failed_checks(m):  # what `aris-design design` prints as FAILED (exi
     print("FAILED:", line)
 
 # %% [markdown]
-# The transmissibility as the report draws it: the sampled loop's curve on a dense grid
-# (1e-3 to 500 Hz), the passive plant behind it, the values at the dwell frequencies.
+# The report's pictures (`aris_ctrl.report.report.design_figures`): the transmissibility as
+# the sampled loop's curve on a dense grid (1e-3 to 500 Hz) with the passive plant behind it
+# and the values at the dwell frequencies; the loop-shaping picture in design coordinates
+# (where the weights apply); the multiloop disk margin versus frequency.
 
 # %%
-curves = RB.dense_transmissibility(rep.design_plant, rep.controller_d,
-                                   extra_hz=m["transmissibility_linear_db"]["freqs_hz"])
-RB.plot_transmissibility_dense(curves, spec.name, linear_db=m["transmissibility_linear_db"])
-
-# %% [markdown]
-# The loop-shaping picture (design coordinates, where the weights apply) and the
-# multiloop disk margin versus frequency (`control.disk_margins`).
+figs = design_figures(rep, m)
+figs["transmissibility.png"]
 
 # %%
-RB.plot_loop_shapes(RB.loop_shapes(rep.design_plant, rep.result.controller,
-                                   gamma=rep.result.hinf), spec.name)
+figs["loop_shapes.png"]
 
 # %%
-RB.plot_disk_margins(rep.robustness["margins"], spec.name)
+figs["disk_margin.png"]

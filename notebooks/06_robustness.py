@@ -31,7 +31,7 @@ from aris_ctrl.design.job import run_design
 from aris_ctrl.design.spec import RobustnessSpec, designs_dir, load_design
 from aris_ctrl.design.uncertainty import UncertaintySet
 from aris_ctrl.report import robustness as RB
-from aris_ctrl.report.report import failed_checks
+from aris_ctrl.report.report import design_figures, failed_checks
 
 # the design job with a small robust step: the nominal margins and 3 quasi-random members of
 # the uncertainty set (the design file's default: the 16 vertices and μ)
@@ -45,15 +45,11 @@ for line in failed_checks(rep.figures_of_merit()):
     print("FAILED:", line)
 
 # %% [markdown]
-# The transmissibility as the report draws it: the nominal sampled loop's continuous curve,
-# the envelope over the members of the set behind it, the passive plant.
+# The transmissibility as the report draws it (`design_figures`): the nominal sampled loop's
+# continuous curve, the envelope over the members of the set behind it, the passive plant.
 
 # %%
-S = rep.robustness["sampled"]
-lin = rep.transmissibility
-curves = RB.dense_transmissibility(dp, Kd, extra_hz=lin["freqs_hz"])
-RB.plot_transmissibility_dense(curves, spec.name, linear_db=lin, envelope={
-    "freqs_hz": S.freqs_hz, "min": S.envelope_db["min"], "max": S.envelope_db["max"]})
+design_figures(rep)["transmissibility.png"]
 
 # %% [markdown]
 # ## Disk margins at the plant input, sampled loop

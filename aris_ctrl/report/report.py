@@ -15,9 +15,9 @@ from ..conventions import PASS_THROUGH_DB, TARGETS_DB
 from ..errors import ArisError
 from ..files import atomic_dir
 
-__all__ = ["write_report", "write_plots", "reproducible_merits", "ReportExistsError",
-           "failed_checks", "requirement_line", "plot_transmissibility", "summary_markdown",
-           "isolation_targets"]
+__all__ = ["write_report", "write_plots", "design_figures", "reproducible_merits",
+           "ReportExistsError", "failed_checks", "requirement_line", "plot_transmissibility",
+           "summary_markdown", "isolation_targets"]
 
 
 class ReportExistsError(ArisError):
@@ -173,14 +173,16 @@ def reproducible_merits(merits: dict) -> dict:
     return strip_volatile({**merits, "files": [stable_path(f) for f in merits.get("files", [])]})
 
 
-def write_plots(report, merits: dict, folder) -> list[str]:
-    """The design's pictures in ``folder``: ``transmissibility.png`` (the dense curve, the
-    passive plant, the envelope over the uncertainty set when the robust analysis ran, the
-    dwells as markers), ``loop_shapes.png`` (S, T, KS against the inverse weights) and,
-    with the robust analysis, ``disk_margin.png`` and ``mu.png``.  Returns their names."""
+def design_figures(report, merits: dict | None = None) -> dict:
+    """The design's pictures, name → :class:`matplotlib.figure.Figure`:
+    ``transmissibility.png`` (the dense curve, the passive plant, the envelope over the
+    uncertainty set when the robust analysis ran, the dwells as markers),
+    ``loop_shapes.png`` (S, T, KS against the inverse weights) and, with the robust
+    analysis, ``disk_margin.png`` and ``mu.png`` (:mod:`aris_ctrl.report.robustness`).  What
+    the report folder holds and the design notebooks show."""
     from . import robustness as RB
 
-    folder = Path(folder)
+    merits = report.figures_of_merit() if merits is None else merits
     dp, name, rob = report.design_plant, report.spec.name, report.robustness
     lin = merits["transmissibility_linear_db"]
     curves = RB.dense_transmissibility(dp, report.controller_d, extra_hz=lin["freqs_hz"])
@@ -192,21 +194,28 @@ def write_plots(report, merits: dict, folder) -> list[str]:
     if rob is not None:
         S = rob["sampled"]
         env = {"freqs_hz": S.freqs_hz, "min": S.envelope_db["min"], "max": S.envelope_db["max"]}
-    RB.plot_transmissibility_dense(curves, name, linear_db=lin, nonlinear_db=nonlin,
-                                   envelope=env, path=folder / "transmissibility.png")
-    pngs = ["transmissibility.png"]
+    figs = {"transmissibility.png": RB.plot_transmissibility_dense(
+        curves, name, linear_db=lin, nonlinear_db=nonlin, envelope=env)}
     res = report.result
     if res.controller is not None and not res.state_feedback:
         shapes = RB.loop_shapes(dp, res.controller, gamma=res.hinf)
-        RB.plot_loop_shapes(shapes, name, path=folder / "loop_shapes.png")
-        pngs.append("loop_shapes.png")
+        figs["loop_shapes.png"] = RB.plot_loop_shapes(shapes, name)
     if rob is not None:
-        RB.plot_disk_margins(rob["margins"], name, path=folder / "disk_margin.png")
-        pngs.append("disk_margin.png")
+        figs["disk_margin.png"] = RB.plot_disk_margins(rob["margins"], name)
         if rob["mu"] is not None:
-            RB.plot_mu(rob["mu"], name, path=folder / "mu.png")
-            pngs.append("mu.png")
-    return pngs
+            figs["mu.png"] = RB.plot_mu(rob["mu"], name)
+    return figs
+
+
+def write_plots(report, merits: dict, folder) -> list[str]:
+    """:func:`design_figures` saved in ``folder`` (each file whole); returns their names."""
+    from .robustness import save
+
+    names = []
+    for name, fig in design_figures(report, merits).items():
+        save(fig, Path(folder) / name)
+        names.append(name)
+    return names
 
 
 def write_report(report, out_dir, force: bool = False) -> Path:

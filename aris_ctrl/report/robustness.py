@@ -36,13 +36,14 @@ from ..conventions import AXES
 
 __all__ = ["dense_transmissibility", "sensitivities", "loop_shapes",
            "plot_transmissibility_dense", "plot_disk_margins", "plot_mu", "plot_loop_shapes",
-           "robustness_markdown", "DENSE_HZ"]
+           "robustness_markdown", "save", "DENSE_HZ"]
 
 #: The dense transmissibility grid's ends, Hz.
 DENSE_HZ = (1e-3, 500.0)
 
 
-def _save(fig: Figure, path, dpi: int = 110) -> Figure:
+def save(fig: Figure, path, dpi: int = 110) -> Figure:
+    """Save ``fig`` as a PNG at ``path`` whole (a temporary file renamed); None: don't."""
     if path is not None:
         from ..files import atomic_path
 
@@ -211,7 +212,7 @@ def plot_transmissibility_dense(curves: dict, name: str = "", *, linear_db=None,
             ax.set_xlabel("frequency (Hz)")
     axes[0, 0].legend(fontsize=6.5, loc="lower left")
     fig.suptitle(f"{name}: stator → flotor acceleration")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_disk_margins(margins: dict, name: str = "", path=None) -> Figure:
@@ -238,7 +239,7 @@ def plot_disk_margins(margins: dict, name: str = "", path=None) -> Figure:
     ax.set_title(f"{name}: multiloop disk margin (control.disk_margins)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_mu(mu: dict, name: str = "", path=None) -> Figure:
@@ -261,7 +262,7 @@ def plot_mu(mu: dict, name: str = "", path=None) -> Figure:
                  f"peak {mu['rs_peak']:.3g} at {mu['rs_peak_hz']:.3g} Hz", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_loop_shapes(shapes: dict, name: str = "", path=None) -> Figure:
@@ -297,7 +298,7 @@ def plot_loop_shapes(shapes: dict, name: str = "", path=None) -> Figure:
         ax.legend(fontsize=7)
     axes[0].set_ylabel("singular value (dB)")
     fig.suptitle(f"{name}: loop shapes in the design's normalised coordinates")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 # --------------------------------------------------------------------------- markdown
