@@ -39,6 +39,10 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     gains = json.loads((out / "lqr_default.json").read_text())
     assert gains["dt"] == pytest.approx(1e-3) and len(gains["input_names"]) == 17
     assert gains["provenance"]["gamma_optimal"] is None  # LQG: no γ optimum to record
+    # --no-robustness: no robust step, so no verdicts anywhere and nothing it would draw
+    assert "robustness" not in gains["provenance"]
+    assert "robustness" not in json.loads((report / "merits.json").read_text())
+    assert not {"disk_margin.png", "mu.png"} & {p.name for p in report.iterdir()}
     # an existing output is not overwritten without --force …
     assert main(["design", design, "--no-validate", "--no-robustness", "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
