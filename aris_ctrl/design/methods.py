@@ -56,15 +56,45 @@ class Method:
 _TIME_LIMIT = Option("time_limit", "number", 600.0, positive=True,
                      doc="solver time limit, s (LMI methods)")
 
+#: The classical loop's options (:func:`aris_ctrl.design.synthesis.classical`); also the
+#: shaping of the H∞ loop-shaping design (``hinf`` with ``loop_shaping = true``).
+_CLASSICAL = (
+    Option("acceleration_gain", "number", 2.0, minimum=0.0,
+           doc="g, translations: apparent mass (1 + g)·m below the roll-off"),
+    Option("acceleration_gain_rotation", "number", 2.0, minimum=0.0,
+           doc="g, rotations"),
+    Option("acceleration_rolloff_hz", "number", 10.0, positive=True,
+           doc="first-order roll-off of the acceleration feedback, Hz"),
+    Option("velocity_gain", "number", 0.3, minimum=0.0,
+           doc="c, translations, 1/s: blended (absolute above blend_hz) velocity"),
+    Option("velocity_gain_rotation", "number", 0.3, minimum=0.0, doc="c, rotations, 1/s"),
+    Option("position_gain", "number", 0.0, minimum=0.0,
+           doc="k, translations, 1/s²: relative position (adds stiffness)"),
+    Option("position_gain_rotation", "number", 0.0, minimum=0.0,
+           doc="k, rotations, 1/s²"),
+    Option("blend_hz", "number", 0.005, positive=True,
+           doc="complementary filters' crossover (accelerometers above, gaps below), Hz"),
+)
+
 #: The methods, in the order the documentation lists them.
 REGISTRY: dict[str, Method] = {m.name: m for m in (
     Method("lqr", False, doc="LQR state feedback on the design plant's weights"),
-    Method("lqg", True, doc="LQR + Kalman filter (separation principle)"),
+    Method("lqg", True, (
+        Option("ltr_q", "number", 0.0, minimum=0.0,
+               doc="loop transfer recovery at the controls: fictitious process noise "
+                   "q²·B2·B2ᵀ in the Kalman filter (0: none; aris_ctrl.design.ltr)"),),
+        doc="LQR + Kalman filter (separation principle)"),
     Method("h2", True, doc="H2 output feedback (Riccati)"),
     Method("hinf", True, (
         Option("suboptimality", "number", 1.0, minimum=1.0,
-               doc="the central controller at this multiple of the optimal γ (≥ 1)"),),
-        doc="H∞ output feedback, Riccati γ-iteration (slycot sb10ad)"),
+               doc="the central controller at this multiple of the optimal γ (≥ 1; loop "
+                   "shaping: > 1, 1.1 is usual)"),
+        Option("loop_shaping", "boolean", False,
+               doc="McFarlane–Glover H∞ loop shaping around the classical loop (the "
+                   "classical options below are the shaping) instead of the weighted "
+                   "generalized plant (aris_ctrl.design.loopshaping)"),
+        *_CLASSICAL),
+        doc="H∞ output feedback, Riccati γ-iteration (slycot sb10ad), or H∞ loop shaping"),
     Method("hinf_lmi", True, (
         Option("strictly_proper", "boolean", False, doc="force D_K = 0"),
         Option("coupling_margin", "number", 1e-2, positive=True,
@@ -72,24 +102,9 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
     Method("hinf_lmi_state", False, (_TIME_LIMIT,),
            doc="H∞ state feedback by the bounded-real lemma"),
-    Method("classical", True, (
-        Option("acceleration_gain", "number", 2.0, minimum=0.0,
-               doc="g, translations: apparent mass (1 + g)·m below the roll-off"),
-        Option("acceleration_gain_rotation", "number", 2.0, minimum=0.0,
-               doc="g, rotations"),
-        Option("acceleration_rolloff_hz", "number", 10.0, positive=True,
-               doc="first-order roll-off of the acceleration feedback, Hz"),
-        Option("velocity_gain", "number", 0.3, minimum=0.0,
-               doc="c, translations, 1/s: blended (absolute above blend_hz) velocity"),
-        Option("velocity_gain_rotation", "number", 0.3, minimum=0.0, doc="c, rotations, 1/s"),
-        Option("position_gain", "number", 0.0, minimum=0.0,
-               doc="k, translations, 1/s²: relative position (adds stiffness)"),
-        Option("position_gain_rotation", "number", 0.0, minimum=0.0,
-               doc="k, rotations, 1/s²"),
-        Option("blend_hz", "number", 0.005, positive=True,
-               doc="complementary filters' crossover (accelerometers above, gaps below), Hz")),
-        doc="classical: acceleration feedback + blended velocity + relative position "
-            "(aris_ctrl.design.classical)"),
+    Method("classical", True, _CLASSICAL,
+           doc="classical: acceleration feedback + blended velocity + relative position "
+               "(aris_ctrl.design.classical)"),
 )}
 
 #: The method names.

@@ -43,6 +43,7 @@ import numpy as np
 
 from ..errors import SynthesisError
 from .loop import h2_norm, hinf_norm
+from .ltr import recovery_noise
 from .methods import REGISTRY
 from .plant import DesignPlant
 from .scaling import scale_plant
@@ -204,12 +205,21 @@ def lqr(dp: DesignPlant) -> SynthesisResult:
                    state_feedback=True)
 
 
-def lqg(dp: DesignPlant) -> SynthesisResult:
+def lqg(dp: DesignPlant, ltr_q: float = 0.0) -> SynthesisResult:
     """LQG: the LQR gain (:func:`control.lqr`) on a Kalman filter (:func:`control.lqe`).
 
     The filter's noises are those of ``P``: process noise ``B1 w`` and measurement noise
     ``D21 w`` with the same unit-intensity ``w`` (so ``RN = D21 D21ᵀ``, ``NN = D21ᵀ``) — the
     H2-optimal output-feedback controller for ``P`` when ``D11 = 0``.
+
+    ``ltr_q`` > 0 adds Doyle and Stein's fictitious process noise ``q² B2 B2ᵀ`` at the
+    controls (loop transfer recovery at the plant input,
+    :func:`aris_ctrl.design.ltr.recovery_noise`): as ``q`` grows the LQG loop broken at the
+    controls tends to the LQR loop ``K (sI − A)⁻¹ B2`` — and so to its guaranteed margins —
+    wherever the plant (controls → measurements) has no right-half-plane zeros.  ``q`` is
+    per unit normalised control (the scaled realisation's ``u``, whose effort weight
+    ``D12`` has unit columns), so its size is comparable between designs.  The cost
+    reported stays the H2 cost of this controller on ``P`` (no longer the optimum).
     """
     t0 = time.perf_counter()
     check_well_posed(dp, "lqg")
@@ -218,19 +228,24 @@ def lqg(dp: DesignPlant) -> SynthesisResult:
     Q, R, N = C1.T @ C1, D12.T @ D12, C1.T @ D12
     try:
         K, S, _ = ct.lqr(A, B2, Q, R, N)
-        cross = B1 @ D21.T
+        Bn = recovery_noise(B1, B2, ltr_q)  # B1, or [B1, q B2] (loop transfer recovery)
+        cross = Bn @ np.vstack([D21.T, np.zeros((Bn.shape[1] - B1.shape[1], D21.shape[0]))])
         if np.abs(cross).max() <= 1e-14 * max(1.0, np.abs(B1).max()):
-            L, Pf, _ = ct.lqe(A, B1, C2, np.eye(B1.shape[1]), D21 @ D21.T)
+            L, Pf, _ = ct.lqe(A, Bn, C2, np.eye(Bn.shape[1]), D21 @ D21.T)
         else:  # correlated process and measurement noise: the filter Riccati equation
-            Pf, _, G = ct.care(A.T, C2.T, B1 @ B1.T, D21 @ D21.T, cross)
+            Pf, _, G = ct.care(A.T, C2.T, Bn @ Bn.T, D21 @ D21.T, cross)
             L = G.T
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
     Ak = A - B2 @ K - L @ C2 + L @ D22 @ K
     Kc = sp.controller(ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas))))
     cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1) + np.trace(R @ K @ Pf @ K.T), 0.0)))
-    return _finish(dp, "lqg", Kc, cost, t0,
-                   {"solver": "control.lqr + control.lqe", "status": "ok"}, "2")
+    res = _finish(dp, "lqg", Kc, cost, t0,
+                  {"solver": "control.lqr + control.lqe", "status": "ok", "ltr_q": ltr_q},
+                  "2")
+    if ltr_q > 0:  # the filter's covariance is the fictitious noise's: report the achieved
+        res.gamma = res.h2
+    return res
 
 
 def h2(dp: DesignPlant) -> SynthesisResult:
@@ -250,7 +265,11 @@ def h2(dp: DesignPlant) -> SynthesisResult:
 
 # --------------------------------------------------------------------------- H∞ Riccati
 def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
-         suboptimality: float = 1.0) -> SynthesisResult:
+         suboptimality: float = 1.0, loop_shaping: bool = False,
+         acceleration_gain: float = 2.0, acceleration_gain_rotation: float = 2.0,
+         acceleration_rolloff_hz: float = 10.0, velocity_gain: float = 0.3,
+         velocity_gain_rotation: float = 0.3, position_gain: float = 0.0,
+         position_gain_rotation: float = 0.0, blend_hz: float = 0.005) -> SynthesisResult:
     """H∞ output feedback by the Riccati γ-iteration of slycot ``sb10ad``.
 
     This is the routine behind :func:`control.hinfsyn`; it is called directly so that the
@@ -263,9 +282,21 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
     (sb10ad ``job=4``): the near-optimal central controller has nearly singular
     ``γ²I − X∞Y∞`` and very fast (often unstable) poles that no sampled implementation
     can follow; a few per cent above the optimum gives a well-conditioned controller.
+
+    ``loop_shaping=True`` designs by McFarlane and Glover's H∞ loop shaping instead
+    (:func:`_hinf_loop_shaping`): the classical loop of :func:`classical` (the remaining
+    keywords, same units) is the shaping ``W2``, the normalised-coprime-factor robust
+    stabilisation repairs its crossover at ``suboptimality · γ_min`` (default 1.1 there);
+    ``gamma`` is that γ, ``solver["ncf_margin"]`` the achieved margin ``b ≥ 1/γ``.
     """
     from slycot import sb10ad
 
+    if loop_shaping:
+        return _hinf_loop_shaping(
+            dp, 1.1 if suboptimality == 1.0 else suboptimality,
+            (acceleration_gain, acceleration_gain_rotation), acceleration_rolloff_hz,
+            (velocity_gain, velocity_gain_rotation), (position_gain, position_gain_rotation),
+            blend_hz)
     t0 = time.perf_counter()
     check_well_posed(dp, "hinf")
     sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # γ-invariant scalings, well-scaled data
@@ -308,6 +339,21 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
     Ak, Bk, Ck, Dk = out[1], out[2], out[3], out[4]
     K = sp.controller(ct.ss(Ak, Bk, Ck, Dk))
     return _finish(dp, "hinf", K, gam, t0, info, "inf")
+
+
+def _hinf_loop_shaping(dp: DesignPlant, suboptimality, acceleration_gain, rolloff_hz,
+                       velocity_gain, position_gain, blend_hz) -> SynthesisResult:
+    """H∞ loop shaping around the classical loop (:mod:`aris_ctrl.design.loopshaping`)."""
+    from .classical import classical_controller
+    from .loopshaping import loop_shaping_controller
+
+    t0 = time.perf_counter()
+    Kc = classical_controller(dp, acceleration_gain, rolloff_hz, velocity_gain,
+                              position_gain, blend_hz)
+    K, info = loop_shaping_controller(dp, -Kc, suboptimality)
+    info = {"solver": "McFarlane-Glover (scipy solve_continuous_are)", "status": "ok",
+            **info}
+    return _finish(dp, "hinf", K, info["gamma"], t0, info, "inf")
 
 
 # --------------------------------------------------------------------------- scaling
