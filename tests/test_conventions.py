@@ -48,7 +48,11 @@ def test_an_option_of_another_method_is_an_error_naming_file_and_key(tmp_path):
 
 def test_method_options_rejects_an_unknown_key_and_keeps_the_methods_own(tmp_path):
     spec = load_design(designs_dir() / "hinf_default.toml")
-    assert method_options("hinf", spec.synthesis) == {"suboptimality": 1.2}
+    assert method_options("hinf", spec.synthesis) == {
+        "suboptimality": 1.1, "loop_shaping": True, "acceleration_gain": 5.0,
+        "acceleration_gain_rotation": 9.0, "acceleration_rolloff_hz": 4.0, "velocity_gain": 1.2,
+        "velocity_gain_rotation": 1.6, "position_gain": 0.035, "position_gain_rotation": 0.05,
+        "blend_hz": 0.005}
     assert method_options("lqg", spec.synthesis) == {}
     with pytest.raises(DesignFileError, match="colour"):
         method_options("hinf", {**spec.synthesis, "colour": 1}, "x.toml")

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from aris_ctrl.design import robustness as R
+from aris_ctrl.design.methods import method_options
 from aris_ctrl.design.spec import design_plant, designs_dir, load_design
 from aris_ctrl.design.uncertainty import UncertaintySet, perturb
 
@@ -81,7 +82,7 @@ def hinf_loop(nominal_plant, low_model):
     k = np.concatenate([lk.stiffness for lk in low_model.linkages])
     G = linearize(nominal_plant, stiffness=k, dist_point=(0.0, 0.0, 0.0))
     dp = design_plant(spec, G, low_model)
-    res = syn.synthesize(dp, "hinf", suboptimality=spec.synthesis["suboptimality"])
+    res = syn.synthesize(dp, "hinf", **method_options("hinf", spec.synthesis))
     Kc = dp.to_physical(res.controller)
     return {"spec": spec, "dp": dp, "Kc": Kc, "Kd": discretize(Kc, spec.sample_time),
             "model": low_model, "uset": UncertaintySet.from_spec(spec, low_model)}

@@ -1,0 +1,72 @@
+"""H∞ loop shaping (aris_ctrl.design.loopshaping): closed-form optimum, achieved vs claimed
+margin, and the loop-at-a-time margins the NCF margin guarantees."""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from aris_ctrl.design.loopshaping import margin_bounds, ncf_controller, ncf_margin
+from aris_ctrl.errors import SynthesisError
+
+
+def _siso(num, den):
+    G = ct.ss(ct.tf(num, den))
+    return ct.ss(G.A, G.B, G.C, np.zeros_like(G.D))
+
+
+def test_integrator_optimum_in_closed_form():
+    """G = 1/s: X = Z = 1, so γ_min = √(1 + 1) = √2 (b_max = 1/√2); the central controller at
+    γ achieves a margin between 1/γ and b_max."""
+    G = _siso([1.0], [1.0, 0.0])
+    for s in (1.01, 1.2, 2.0):
+        K, gmin, g = ncf_controller(G, s)
+        assert gmin == pytest.approx(math.sqrt(2.0), rel=1e-12)
+        assert g == pytest.approx(s * math.sqrt(2.0), rel=1e-12)
+        b = ncf_margin(G, K)
+        assert 1.0 / g * (1 - 1e-6) <= b <= 1.0 / math.sqrt(2.0) * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("num, den", [([1.0, 2.0], [1.0, -1.0, 4.0]),   # unstable, min. phase
+                                      ([-1.0, 3.0], [1.0, 0.5, 2.0]),   # right-half-plane zero
+                                      ([4.0], [1.0, 1.0, 0.0])])        # type 1, 2 poles
+def test_achieved_margin_and_what_it_guarantees(num, den):
+    """b(G, K∞) ≥ 1/γ from the closed loop itself, and the loop's classic gain and phase
+    margins (control.margin, an independent computation) meet the bounds b implies."""
+    G = _siso(num, den)
+    K, gmin, g = ncf_controller(G, 1.1)
+    b = ncf_margin(G, K)
+    assert b >= 1.0 / g * (1 - 1e-6)
+    assert b <= 1.0 / gmin * (1 + 1e-6)
+    gm_bound, pm_bound = margin_bounds(b)
+    L = -K * G  # positive-feedback controller: the negative-feedback return ratio is −K G
+    gm, pm, _, _ = ct.margin(L)
+    gm_db = math.inf if not np.isfinite(gm) else abs(20 * math.log10(gm))
+    assert gm_db >= gm_bound * (1 - 1e-6)
+    assert abs(pm) >= pm_bound * (1 - 1e-6)
+    # the closed loop is stable
+    CL = ct.feedback(G, K, sign=+1)
+    assert np.max(np.linalg.eigvals(CL.A).real) < 0
+
+
+def test_two_by_two_plant_margin():
+    """A coupled 2 × 2 plant: the achieved margin is at least the claimed one."""
+    A = np.array([[-1.0, 2.0], [0.0, 0.5]])
+    B = np.eye(2)
+    C = np.array([[1.0, 0.0], [1.0, 1.0]])
+    G = ct.ss(A, B, C, np.zeros((2, 2)))
+    K, gmin, g = ncf_controller(G, 1.2)
+    assert 1.0 / g * (1 - 1e-6) <= ncf_margin(G, K) <= 1.0 / gmin * (1 + 1e-6)
+
+
+def test_bad_input_is_a_synthesis_error():
+    G = ct.ss(ct.tf([1.0, 1.0], [1.0, 2.0]))  # biproper
+    with pytest.raises(SynthesisError, match="strictly proper"):
+        ncf_controller(G)
+    with pytest.raises(SynthesisError, match="suboptimality"):
+        ncf_controller(_siso([1.0], [1.0, 0.0]), 1.0)
+    with pytest.raises(SynthesisError):
+        margin_bounds(1.5)
