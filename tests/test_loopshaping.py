@@ -70,3 +70,44 @@ def test_bad_input_is_a_synthesis_error():
         ncf_controller(_siso([1.0], [1.0, 0.0]), 1.0)
     with pytest.raises(SynthesisError):
         margin_bounds(1.5)
+
+
+@pytest.fixture(scope="module")
+def aris_design_plant(nominal_plant, nominal_model):
+    from aris_ctrl.analysis.linearize import linearize
+    from aris_ctrl.design.spec import design_plant, designs_dir, load_design
+
+    spec = load_design(designs_dir() / "hinf_default.toml")
+    G = linearize(nominal_plant, stiffness=0.001, dist_point=(0.0, 0.0, 0.0))
+    return spec, design_plant(spec, G, nominal_model)
+
+
+def test_control_path_is_the_design_plants_u_to_y(aris_design_plant):
+    """Dropping the weights' states (which y does not see) changes no transfer function."""
+    from aris_ctrl.design.loopshaping import control_path
+
+    _, dp = aris_design_plant
+    G = control_path(dp)
+    nw, nz = dp.P.ninputs - dp.ncon, dp.P.noutputs - dp.nmeas
+    Pyu = dp.P[nz:, nw:]
+    assert G.nstates < dp.P.nstates
+    w = 2 * np.pi * np.array([1e-3, 0.05, 1.0, 30.0, 400.0])
+    H1 = np.asarray(G.frequency_response(w).complex)
+    H2 = np.asarray(Pyu.frequency_response(w).complex)
+    assert np.abs(H1 - H2).max() <= 1e-8 * np.abs(H2).max()
+
+
+def test_shipped_loop_shaping_design_achieves_its_margin(aris_design_plant):
+    """hinf_default (loop_shaping = true): the controller stabilises the design plant and the
+    NCF margin recomputed from its shaped loop is at least the 1/γ it was built for."""
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.methods import method_options
+
+    spec, dp = aris_design_plant
+    opts = method_options("hinf", spec.synthesis)
+    assert opts["loop_shaping"] is True
+    r = syn.synthesize(dp, "hinf", **opts)
+    s = r.solver
+    assert s["gamma"] == pytest.approx(opts["suboptimality"] * s["gamma_min"], rel=1e-12)
+    assert s["ncf_margin"] >= s["ncf_margin_claimed"] * (1 - 1e-6)
+    assert s["max_closed_loop_real_part"] < 0

@@ -143,8 +143,9 @@ def control_path(dp) -> ct.StateSpace:
     P = dp.P
     nw = P.ninputs - dp.ncon
     nz = P.noutputs - dp.nmeas
-    own = [i for i, s in enumerate(P.state_labels)
-           if not s.startswith(("wp_", "wu_", "wdu_", "hp_"))]
+    # the blocks of aris_ctrl.design.plant.build_design_plant on the path u → y: the linear
+    # model ("aris"), the coils' lag ("coils") and the delay's Padé term ("delay")
+    own = [i for i, s in enumerate(P.state_labels) if s.startswith(("aris_", "coils_", "delay_"))]
     A = P.A[np.ix_(own, own)]
     B = P.B[np.ix_(own, range(nw, P.ninputs))]
     C = P.C[np.ix_(range(nz, P.noutputs), own)]
