@@ -32,8 +32,12 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   put in the design plant as a Padé term so that the continuous design
                   leaves phase for the hold and Tustin's warping; 0: none); options of the
                   method: ``suboptimality`` (Riccati H∞: central controller
-                  at this multiple of γ_opt), ``strictly_proper`` (LMI: D_K = 0),
-                  ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s).
+                  at this multiple of γ_opt; loop shaping: γ/γ_min), ``loop_shaping``
+                  (H∞: McFarlane–Glover around the classical loop, whose options
+                  ``acceleration_gain`` … ``blend_hz`` are then the shaping), ``ltr_q``
+                  (LQG: loop transfer recovery at the controls), ``strictly_proper``
+                  (LMI: D_K = 0), ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s);
+                  every option and default: :data:`aris_ctrl.design.methods.REGISTRY`.
 ``[validation]``  ``enabled``, ``frequencies_hz``, ``amplitude_ft`` (sine-dwell relative motion),
                   ``periods``, ``sampled`` (also the zero-order-hold loop), ``duration_s``
                   (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
