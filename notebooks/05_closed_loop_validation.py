@@ -11,7 +11,7 @@
 # %% [markdown]
 # # Closed-loop validation on the nonlinear plant
 #
-# The H∞ design of `designs/hinf_default.toml` is checked where it has to work: on the
+# The LQG design of `designs/lqr_default.toml` is checked where it has to work: on the
 # nonlinear 48-coordinate plant (CasADi), with the coil lags, the umbilicals and — for the
 # sampled controller — a zero-order hold at 1 kHz.  Three questions:
 #
@@ -21,8 +21,11 @@
 # 3. With an ISS-like stator environment and the sensors' noise, does the rack meet the ISS
 #    vibratory requirement, inside its rattle space and the coils' force limit?
 #
-# `aris-design design designs/hinf_default.toml` does all of this (five frequencies, six
-# axes, 60 s of broadband); here a shorter version, step by step.
+# `aris-design design designs/lqr_default.toml` does all of this (five frequencies, six
+# axes, 60 s of broadband); here a shorter version, step by step.  (This notebook used the
+# H∞ design until it became a loop-shaping design with wide margins over the uncertainty box,
+# which gives up the 10-Hz roll target — −53 dB, see the design file; the LQG design meets
+# the nominal targets this notebook asserts.)
 
 # %%
 import tempfile
@@ -46,7 +49,7 @@ from aris_ctrl.design.validate import (
 )
 
 warnings.simplefilter("ignore")
-spec = load_design(designs_dir() / "hinf_default.toml")
+spec = load_design(designs_dir() / "lqr_default.toml")
 model = design_model(spec)
 plant = load_or_build(model)  # the nonlinear plant (cached on disk after the first build)
 k = np.concatenate([lk.stiffness for lk in model.linkages])
@@ -59,8 +62,8 @@ print(f"controller: {Kc.nstates} states, sampled at {1 / Kd.dt:g} Hz")
 # ## 1. Stability across the rattle space
 #
 # The continuous loop's Jacobian (exact AD of the nonlinear plant) at rest at ±0.02 ft and
-# ±0.01 rad on each axis.  (Without the design plant's input-uncertainty channel the optimal
-# controller cancels the umbilicals' stiffness and this check fails; see
+# ±0.01 rad on each axis.  (Without the design plant's input-uncertainty channel the weighted
+# H∞ optimum cancels the umbilicals' stiffness and this check fails; see
 # `tests/test_validate.py`.)
 
 # %%

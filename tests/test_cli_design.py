@@ -59,6 +59,11 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     old_f = "frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]"
     assert old_f in text and "duration_s = 60.0" in text
     short = job / "designs" / "hinf_short.toml"
+    # the weighted sb10ad problem (loop_shaping = false: the file's [weights] at the
+    # suboptimality it used to ship with), whose provenance this test reads below
+    assert "\nloop_shaping = true" in text and "\nsuboptimality = 1.1" in text
+    text = text.replace("\nloop_shaping = true", "\nloop_shaping = false", 1).replace(
+        "\nsuboptimality = 1.1", "\nsuboptimality = 1.2", 1)
     short.write_text(text.replace(old_f, "frequencies_hz = [0.1]")
                      .replace("duration_s = 60.0", "duration_s = 2.0")
                      .replace('name = "hinf_default"', 'name = "hinf_short"'))
@@ -89,7 +94,7 @@ BAD = [  # (replace this, with that) in lqr_default.toml → the table and key n
     ('model = "../models/aris_nominal.toml"', 'model = "../models/none.toml"', "model"),
     ("force_per_ampere = 0.5", "force_per_ampere = 'half'", "force_per_ampere"),
     ("bandwidth_hz = 300.0", "bandwidth_hz = 0.0", "bandwidth_hz"),
-    ("order = 2", "order = 1.5", "order"),
+    ("order = 1                 #", "order = 1.5               #", "order"),
     ("dc_gain = 0.5", "dc_gain = 5000.0", "dc_gain"),
     ("rotation = 0.1", "rotation = -0.1", "rotation"),
     ("rattle_space = 0.04", "rattle_space = 0", "rattle_space"),

@@ -151,7 +151,11 @@ def test_octave_closes_the_exported_plant_with_the_toolbox_controller(runs, tmp_
     vals = {k: v for k, v in rows if k != "pole"}
     ours = rep.result
     octave_norm = float(vals["norm"])
-    gamma_opt = ours.solver["gamma_optimal"]
+    # the weighted problem's optimum from sb10ad (the shipped controller is a loop-shaping
+    # design, which reports no γ of this plant's own)
+    from aris_ctrl.design import synthesis as syn
+
+    gamma_opt = syn.hinf(rep.design_plant, suboptimality=1.2).solver["gamma_optimal"]
     oct_gamma, oct_norm = float(vals["hinfsyn_gamma"]), float(vals["hinfsyn_norm"])
     print(f"toolbox: γ_opt {gamma_opt:.6g}, claimed {ours.gamma:.6g}, achieved "
           f"{ours.norm:.6g}; Octave: lft+norm of the toolbox's controller {octave_norm:.6g}, "

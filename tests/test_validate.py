@@ -17,6 +17,14 @@ from aris_ctrl.io.gains import GainFileExistsError, read_gain_file, write_gain_f
 K_LOW = 0.001
 
 
+def _weighted(spec) -> dict:
+    """hinf_default's options for the weighted sb10ad problem (its [weights] at the
+    suboptimality it shipped with before it became a loop-shaping design): the design these
+    validation tests were written on, which meets the 10-Hz targets nominally."""
+    return {**method_options("hinf", spec.synthesis), "loop_shaping": False,
+            "suboptimality": 1.2}
+
+
 @pytest.fixture(scope="module")
 def design(nominal_plant, nominal_model):
     from aris_ctrl.analysis.linearize import linearize
@@ -24,7 +32,7 @@ def design(nominal_plant, nominal_model):
     spec = load_design(designs_dir() / "hinf_default.toml")
     G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
     dp = design_plant(spec, G, nominal_model)
-    res = syn.hinf(dp, **method_options("hinf", spec.synthesis))
+    res = syn.hinf(dp, **_weighted(spec))
     Kc = dp.to_physical(res.controller)
     Kd = discretize(Kc, spec.sample_time)
     return spec, dp, Kc, Kd
@@ -165,7 +173,7 @@ def test_pose_robustness_tells_a_robust_design_from_a_fragile_one(nominal_plant,
     G = linearize(nominal_plant, stiffness=K_LOW, dist_point=(0.0, 0.0, 0.0))
     dp0 = build_design_plant(G, nominal_model, spec.actuators, spec.sensors,
                              spec.disturbance, w, delay=spec.sample_time)
-    K0 = dp0.to_physical(syn.hinf(dp0, **method_options("hinf", spec.synthesis)).controller)
+    K0 = dp0.to_physical(syn.hinf(dp0, **_weighted(spec)).controller)
     rob0 = pose_robustness(nominal_plant, dp0, K0, stiffness=K_LOW, translation=0.02, rotation=0.01)
     assert rob0["home"] < 0 < rob0["max_real_part"]
 
