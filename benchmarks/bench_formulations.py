@@ -69,7 +69,7 @@ def instructions(plants) -> dict:
     for form, p in plants.items():
         q, u = ca.SX.sym("q", 6 * p.n_act), ca.SX.sym("u", 6)
         args = [q, u] + [ca.SX.sym(n, p.dynamics.size_in(i + 2))
-                         for i, n in enumerate(("w", "k", "c", "r_d", "d_frame"))]
+                         for i, n in enumerate(("w", "k", "c", "r_d", "d_frame", "phys"))]
         M, f = p.dynamics(*args)
         out[form] = {
             "rhs": p.rhs.n_instructions(),

@@ -34,15 +34,15 @@ def measure(repeat: int = 5) -> dict:
         model = load_model(variant="low").without_umbilicals()
     build = _median(lambda: build_plant(model), repeat)
     plant = build_plant(model)
-    k, c, rd, df = plant.default_parameters()
+    k, c, rd, df, phys = plant.default_parameters()
     x = np.r_[0.05, -0.03, 0.02, 0.02, -0.01, 0.03, 0.01, 0.02, -0.01, 0.003, 0.002, -0.001]
     w = np.zeros(plant.n_act + 12)
     n = 2000
     X = np.tile(x.reshape(-1, 1), (1, n))
     mapped = plant.rhs.map(n)
-    P = [np.tile(np.asarray(v, float).reshape(-1, 1), (1, n)) for v in (w, k, c, rd, [df])]
+    P = [np.tile(np.asarray(v, float).reshape(-1, 1), (1, n)) for v in (w, k, c, rd, [df], phys)]
     batch = _median(lambda: mapped(X, *P), repeat) / n   # no Python-call overhead
-    single = _median(lambda: plant.rhs(x, w, k, c, rd, df), 200)
+    single = _median(lambda: plant.rhs(x, w, k, c, rd, df, phys), 200)
     grid = np.linspace(0, 10, 1001)
     inputs = {"fd_x": Signal.constant(1.0)}
     simulate(plant, grid, inputs)  # creates and caches the integrators

@@ -129,7 +129,8 @@ def agreement(sm_model, model, points: int = 3, seed: int = 0) -> dict:
         c = rng.uniform(0.0, 0.5, 6 * n)
         r_d = rng.normal(size=3) * 0.5
         d_frame = float(trial % 2)
-        M, f = (np.array(v) for v in plant.dynamics(q, u_s, w, k, c, r_d, d_frame))
+        M, f = (np.array(v) for v in plant.dynamics(q, u_s, w, k, c, r_d, d_frame,
+                                                          plant.nominal_physical()))
         f = f.ravel()
         r = sm_model.evaluate(q, u_s, np.r_[w, k, c, r_d, d_frame])
         J = r["J"]

@@ -118,9 +118,7 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
     X = np.vstack([rng.uniform(-0.02, 0.02, (6, n)), rng.uniform(-0.05, 0.05, (6, n))])
     W = np.zeros((plant.n_act + 12, n))
     W[plant.n_act] = 1.0
-    k, c, rd, df = plant.default_parameters()
-    p = np.r_[k, c, rd, df]
-    P = np.tile(p[:, None], (1, n))
+    P = np.tile(plant.parameters()[:, None], (1, n))
     out: dict = {"instructions": {"rhs": plant.rhs.n_instructions(),
                                   "inverse": plant.inverse.n_instructions()}}
     if plant.kane is not None:  # the share of Kane's M and f (with CSE, as in rhs)
@@ -146,8 +144,7 @@ def bench_eval(plant, repeat: int, cache_dir) -> dict:
         med, _ = _median_time(lambda: f(*args), 200)
         return med
 
-    split = (X, W, P[:6 * plant.n_act], P[6 * plant.n_act:12 * plant.n_act],
-             P[12 * plant.n_act:12 * plant.n_act + 3], P[12 * plant.n_act + 3:])
+    split = (X, W, *plant.split_parameters(P))
     out["rhs_interpreted"] = per_eval(plant.rhs, split)
     out["rhs_interpreted_call"] = per_call(plant.rhs, [a[:, 0] for a in split])
     g = compiled.guarded_rhs(plant, compile=False)
@@ -280,8 +277,7 @@ def _integrator_stats(plant, k_low, cache_dir) -> dict:
     from aris_ctrl.analysis.simulate import INTEGRATOR_OPTIONS
 
     n = plant.n_act
-    k, c, rd, df = plant.default_parameters()
-    p = np.r_[k_low, c, rd, df]
+    p = plant.parameters(stiffness=k_low)
     w = np.zeros(n + 12)
     w[n] = 1.0
     out = {}
@@ -337,8 +333,7 @@ def bench_linearization(repeat: int, cache_dir, compile_it: bool) -> dict:
     med, _ = _median_time(lambda: linearize(plant), repeat)
     F = linearization_function(plant, False)
     out = {"first_call_s": first, "warm_s": med, "instructions": F.n_instructions()}
-    k, c, rd, df = plant.default_parameters()
-    args = (np.zeros(12), np.zeros(plant.n_act + 12), np.r_[k, c, rd, df])
+    args = (np.zeros(12), np.zeros(plant.n_act + 12), plant.parameters())
     out["jacobian_eval_interpreted_s"] = _median_time(lambda: F(*args), repeat)[0]
     have = codegen.build_info(F, cache_dir, jacobian=False)
     if have or compile_it:

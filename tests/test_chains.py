@@ -18,7 +18,8 @@ TOL = 1e-12
 
 def _random_arguments(plant, n):
     """n random states in the rattle space, inputs, joint stiffness/damping, disturbance
-    points and frames (columns)."""
+    points and frames, and physical parameters (flotor mass and inertia, umbilicals; the
+    nominal ones scaled by 0.5–2, the inertia's products by ±5 slug·ft²) (columns)."""
     na = plant.n_act
     X = np.vstack([RNG.uniform(-0.04, 0.04, (3, n)), RNG.uniform(-0.03, 0.03, (3, n)),
                    RNG.uniform(-0.3, 0.3, (3, n)), RNG.uniform(-0.2, 0.2, (3, n))])
@@ -27,7 +28,10 @@ def _random_arguments(plant, n):
     C = RNG.uniform(0.0, 0.5, (6 * na, n))
     RD = RNG.normal(scale=0.5, size=(3, n))
     DF = RNG.integers(0, 2, (1, n)).astype(float)
-    return X, W, K, C, RD, DF
+    PH = plant.nominal_physical()[:, None] * RNG.uniform(0.5, 2.0, (7 + 2 * plant.n_umbilicals,
+                                                                   n))
+    PH[4:7] = RNG.uniform(-5.0, 5.0, (3, n))
+    return X, W, K, C, RD, DF, PH
 
 
 def _rel(a, b, axis=None):
@@ -71,10 +75,10 @@ def test_kane_M_and_f_agree_with_expanded(nominal_pair):
     kinematics): M and f to 1e-12 relative; M symmetric positive definite."""
     expanded, chains = nominal_pair
     n = 50
-    X, W, K, C, RD, DF = _random_arguments(chains, n)
+    X, W, K, C, RD, DF, PH = _random_arguments(chains, n)
     q = np.array(chains.inverse.map(n)(X)[0])
-    Ma, fa = (np.array(v) for v in expanded.dynamics.map(n)(q, X[6:], W, K, C, RD, DF))
-    Mb, fb = (np.array(v) for v in chains.dynamics.map(n)(q, X[6:], W, K, C, RD, DF))
+    Ma, fa = (np.array(v) for v in expanded.dynamics.map(n)(q, X[6:], W, K, C, RD, DF, PH))
+    Mb, fb = (np.array(v) for v in chains.dynamics.map(n)(q, X[6:], W, K, C, RD, DF, PH))
     assert _rel(Ma, Mb) <= TOL and _rel(fa, fb) <= TOL
     for j in range(n):
         Mj = Mb[:, 6 * j:6 * j + 6]
@@ -96,10 +100,10 @@ def test_variants_agree_with_expanded(which, nominal_model, single_model, reduce
     b = np.array(chains.rhs.map(n)(*args))
     assert _rel(a, b, axis=0).max() <= TOL
     if which == "single":
-        X, W, K, C, RD, DF = args
+        X, W, K, C, RD, DF, PH = args
         q = RNG.uniform(-0.3, 0.3, (6, n))
-        Ma, fa = (np.array(v) for v in expanded.dynamics.map(n)(q, X[6:], W, K, C, RD, DF))
-        Mb, fb = (np.array(v) for v in chains.dynamics.map(n)(q, X[6:], W, K, C, RD, DF))
+        Ma, fa = (np.array(v) for v in expanded.dynamics.map(n)(q, X[6:], W, K, C, RD, DF, PH))
+        Mb, fb = (np.array(v) for v in chains.dynamics.map(n)(q, X[6:], W, K, C, RD, DF, PH))
         assert _rel(Ma, Mb) <= TOL and _rel(fa, fb) <= TOL
 
 

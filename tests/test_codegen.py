@@ -53,9 +53,9 @@ def _random_states(n, scale=0.02):
 
 
 def _params(plant):
-    k, c, rd, df = plant.default_parameters()
+    k, c, rd, df, phys = plant.default_parameters()
     return np.concatenate([RNG.uniform(0.5, 2.0, k.shape), RNG.uniform(0.0, 0.1, c.shape),
-                           rd, [df]])
+                           rd, [df], phys * RNG.uniform(0.8, 1.2, phys.shape)])
 
 
 @pytest.fixture(scope="session")
@@ -81,8 +81,7 @@ def test_compiled_rhs_equals_interpreted(single_plant, sim_rhs):
     assert np.abs(a).max() > 1e-3  # a real test: the dynamics are not trivially zero
     assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max())
     # and it is the plant's own rhs, with the guard open
-    k, c, rd, df = single_plant.default_parameters()
-    ref = np.array(single_plant.rhs(X[:, 0], W[:, 0], *np.split(P[:, 0], [6, 12, 15])))
+    ref = np.array(single_plant.rhs(X[:, 0], W[:, 0], *single_plant.split_parameters(P[:, 0])))
     assert np.abs(ref.ravel() - b[:, 0]).max() <= 1e-12 * max(1.0, np.abs(ref).max())
 
 

@@ -382,9 +382,10 @@ def test_summary_failed_samples_and_rerun_command(bundle, serial, tmp_path, caps
 
 
 def test_perturbed_model_and_divergence_are_records(bundle, tmp_path):
-    """A payload/umbilical perturbation builds a new (interpreted) plant per sample; a loop
-    made unstable (coil force constant × 30) is a 'diverged' record, not a crash.  (The
-    delay stays below 1.2 samples: beyond, this design's sampled loop is unstable.)"""
+    """A payload/umbilical perturbation runs the design model's plant (compiled where C
+    is on) at the sample's physical parameters, no rebuild; a loop made unstable (coil
+    force constant × 30) is a 'diverged' record, not a crash.  (The delay stays below 1.2
+    samples: beyond, this design's sampled loop is unstable.)"""
     heavy = bundle["root"] / "designs" / "heavy.toml"
     heavy.write_text(_design_text("[uncertainty]\npayload_mass = [1.25, 1.25]\n"
                                   "umbilical_stiffness = [2.0, 2.0]\n"
@@ -393,7 +394,7 @@ def test_perturbed_model_and_divergence_are_records(bundle, tmp_path):
     unstable.write_text(_design_text(FIXED_MODEL + "coil_force_constant = [30.0, 30.0]\n"))
     r1 = mc.run_campaign(heavy, out=tmp_path / "heavy", gains=bundle["gains"], only=[0],
                          seed=SEED, progress=False).records[0]
-    assert r1["status"] == "ok" and not r1["compiled"] and r1["p_payload_mass"] == 1.25
+    assert r1["status"] == "ok" and r1["compiled"] and r1["p_payload_mass"] == 1.25
     r2 = mc.run_campaign(unstable, out=tmp_path / "unstable", gains=bundle["gains"],
                          only=[0], seed=SEED, progress=False).records[0]
     assert r2["status"] == "diverged" and "non-finite" in r2["error"]

@@ -27,8 +27,9 @@ def test_counts(nominal_plant):
 
 @pytest.mark.parametrize("k", [0.001, 1.0])
 def test_home_is_equilibrium(nominal_plant, k):
-    kk, c, rd, df = nominal_plant.default_parameters()
-    xdot = np.array(nominal_plant.rhs(np.zeros(12), np.zeros(20), np.full(48, k), c, rd, df))
+    kk, c, rd, df, phys = nominal_plant.default_parameters()
+    xdot = np.array(nominal_plant.rhs(np.zeros(12), np.zeros(20), np.full(48, k), c, rd, df,
+                                      phys))
     assert np.abs(xdot).max() < 1e-13
 
 
@@ -97,12 +98,12 @@ def test_single_linkage_equals_unconstrained_joint_space_chain(single_plant, sin
     twist_rate = ca.substitute(twist_rate, ks.ud, ud)
     g = ca.Function("g", [q, u, k], [twist, twist_rate])
     kk = np.array([0.3, 0.5, 0.7, 1.1, 1.3, 1.7])
-    _, c, rd, df = single_plant.default_parameters()
+    _, c, rd, df, phys = single_plant.default_parameters()
     for _ in range(10):
         qn = RNG.uniform(-0.2, 0.2, 6)
         un = RNG.uniform(-0.3, 0.3, 6)
         tw, twr = (np.array(v).ravel() for v in g(qn, un, kk))
-        M, f = single_plant.dynamics(qn, tw, np.zeros(13), kk, c, rd, df)
+        M, f = single_plant.dynamics(qn, tw, np.zeros(13), kk, c, rd, df, phys)
         ours = np.linalg.solve(np.array(M), np.array(f)).ravel()
         assert np.abs(ours - twr).max() <= 1e-10 * max(1.0, np.abs(twr).max())
 
@@ -122,7 +123,7 @@ def test_energy_conserved_over_20_s(nominal_model):
     assert np.abs(E - E[0]).max() <= 1e-9 * E[0]
     # the kinetic energy ½ uᵀ M u equals the body-by-body sum ½ m v² + ½ ω·Iω
     for k in range(0, len(res.t), 50):
-        T = float(plant.kinetic_energy(res.q[k], res.x[k, 6:12]))
+        T = float(plant.kinetic_energy(res.q[k], res.x[k, 6:12], plant.nominal_physical()))
         assert T == pytest.approx(res.kinetic[k], rel=1e-12)
 
 

@@ -48,7 +48,8 @@ def _random_case(rng, plant, d_frame):
 
 def _split(plant, p):
     n = plant.n_act
-    return p[:n + 12], p[n + 12:7 * n + 12], p[7 * n + 12:13 * n + 12], p[-4:-1], p[-1]
+    return (p[:n + 12], p[n + 12:7 * n + 12], p[7 * n + 12:13 * n + 12], p[-4:-1], p[-1],
+            plant.nominal_physical())  # the sympy model has the model file's mass data
 
 
 def test_sympy_model_is_unconstrained(one_linkage):

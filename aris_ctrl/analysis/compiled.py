@@ -26,8 +26,8 @@ def guarded_rhs(plant: ArisPlant, cache_dir=None, *, compile: bool = True,
                 flags=None) -> ca.Function:
     """The simulator's ODE right-hand side as one (compiled) function.
 
-    ``(x[12], w[n+12], p[12n+4], tau_floor) → ẋ[12]``: the plant's ``rhs`` with ``p`` packed
-    as ``[k (6n), c (6n), r_d (3), d_frame]``
+    ``(x[12], w[n+12], p[12n+11+2u], tau_floor) → ẋ[12]``: the plant's ``rhs`` with ``p``
+    packed as ``[k (6n), c (6n), r_d (3), d_frame, phys (7 + 2u)]``
     (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`),
     frozen (ẋ = 0) when some linkage's transmission |cos Q2 cos Q3| is at or below
     ``tau_floor`` — the guard that keeps an integrator from stepping through a singular
@@ -71,7 +71,9 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
 
     The copy is made once per plant (kept in ``plant.info``; calling this again returns the
     same copy, so integrators cached in *its* ``info`` are reused) and has its own ``info``
-    (integrators built for the interpreted plant are not shared).  Without a C compiler the
+    (integrators built for the interpreted plant are not shared); a plant of
+    :meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical` gets its parent's copy with its
+    own default physical parameters (the same Functions and ``info``).  Without a C compiler the
     plant itself is returned (with a :class:`~aris_ctrl.numerics.codegen.CompileWarning`).
 
     Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
@@ -87,7 +89,7 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
     cache = _plant_cache(plant)
     key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
     if key in cache:
-        return cache[key]
+        return _with_physical_of(cache[key], plant)
     new = {}
     for name in functions:
         f = getattr(plant, name)
@@ -99,6 +101,15 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
         new[name] = fc
     info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
     info["compiled"] = tuple(new)
-    copy = replace(plant, **new, info=info)
+    copy = replace(plant, **new, info=info, physical=None)
     cache[key] = copy
-    return copy
+    return _with_physical_of(copy, plant)
+
+
+def _with_physical_of(copy: ArisPlant, plant: ArisPlant) -> ArisPlant:
+    """The compiled ``copy`` with the default physical parameters of ``plant`` (a plant of
+    :meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical` shares its parent's Functions
+    and compiled code)."""
+    if plant.physical is None:
+        return copy
+    return replace(copy, physical=plant.physical)

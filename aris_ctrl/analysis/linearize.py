@@ -291,7 +291,7 @@ def _joint_map(plant: ArisPlant) -> ca.Function:
         q1 = plant.inverse(x)[0][0:6]
         # the kinematic half of ẋ ([v; E(θ)⁻¹ ω]) depends on the state only
         pose_rate = plant.rhs(x, ca.DM.zeros(n + 12), ca.DM.zeros(6 * n), ca.DM.zeros(6 * n),
-                              ca.DM.zeros(3), 0.0)[0:6]
+                              ca.DM.zeros(3), 0.0, plant.nominal_physical())[0:6]
         u1 = ca.mtimes(ca.jacobian(q1, x[0:6]), pose_rate)
         z = ca.vertcat(q1, u1)
         cache["joint_map"] = ca.Function("joint_map", [x], [z, ca.jacobian(z, x)],

@@ -438,9 +438,9 @@ def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
     w_expr, _ = _inputs_expr(names, inputs, tsym)
     W = np.array(ca.Function("w", [tsym], [w_expr]).map(n)(t.reshape(1, -1))).T
     P = np.tile(p_num.reshape(-1, 1), (1, n))
-    k, c, rd, _ = plant.split_parameters(P)  # d_frame as a 1 × n row: P[-1:]
+    k, c, rd, df, phys = plant.split_parameters(P)  # rows of P: one column per sample
     o = plant.outputs.map(n, "thread", 2).call(
-        {"x": X.T, "w": W.T, "k": k, "c": c, "r_d": rd, "d_frame": P[-1:]})
+        {"x": X.T, "w": W.T, "k": k, "c": c, "r_d": rd, "d_frame": df, "phys": phys})
     q, tau, length, closure, energy, kinetic, pos = (
         np.array(o[name]) for name in ("q", "transmission", "length", "closure", "energy",
                                        "kinetic", "position_S"))

@@ -42,11 +42,10 @@ another design, model, gain file or seed are refused (:class:`CampaignMismatchEr
 
 Perturbed models and compiled code
 ----------------------------------
-The plant's physical parameters (masses, umbilicals) are not yet CasADi inputs, so a
-perturbed model is a new ``build_plant`` (~1.5 s) whose compiled C would be a new ~40-s
-compile: :func:`plant_for` runs it interpreted unless its C is already in the cache.  When
-the parameters become Function inputs, :func:`plant_for` is the one function to change (it
-will return the nominal, compiled plant and the parameter values).
+The plant's physical parameters (the flotor's mass and inertia, each umbilical's stiffness
+and damping) are inputs of its CasADi Functions (:data:`aris_ctrl.mechanics.plant.PHYSICAL_LAYOUT`),
+so every sample runs the design model's plant — loaded from the model cache and compiled
+(or its C loaded) once per worker — with the sample's parameters (:func:`plant_for`).
 
 References
 ----------
@@ -313,23 +312,25 @@ def sample_controllers(Kc, dt: float, method: str, delay_samples: float = 0.0,
 def plant_for(model, nominal_plant, nominal_key: str):
     """The nonlinear plant for a (perturbed) model and its run-time parameters.
 
-    Returns ``(plant, k, c, compiled)``: the nominal plant when ``model`` derives the same
-    equations (:func:`aris_ctrl.mechanics.plant_cache.model_key`), else a new
-    ``build_plant`` (not stored
-    in the model cache); ``k``, ``c`` are the joint stiffness and damping (6n each, the
-    Functions' run-time inputs); ``compiled`` says whether the sampled loop may use
-    compiled C — always for the nominal plant, for a new one only when its C is already in
-    the cache (else a ~40 s compile per sample).  This is the one function to change when
-    the physical parameters become Function inputs.
+    Returns ``(plant, k, c, compiled)``: when ``model`` derives the same equations as the
+    nominal one (:func:`aris_ctrl.mechanics.plant_cache.model_key`, which the flotor's mass
+    data and the umbilicals' stiffness and damping do not enter — every member of an
+    uncertainty set), ``nominal_plant`` with ``model``'s physical parameters
+    (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical`: the same Functions and
+    compiled code); else a new ``build_plant`` (not stored in the model cache).  ``k``, ``c``
+    are the joint stiffness and damping (6n each, the Functions' run-time inputs);
+    ``compiled`` says whether the sampled loop may use compiled C — always for the nominal
+    plant, for a new one only when its C is already in the cache (else a ~40 s compile per
+    sample).
     """
-    from ..mechanics.plant import build_plant
+    from ..mechanics.plant import build_plant, physical_vector
     from ..mechanics.plant_cache import model_key
     from ..numerics.codegen import compiler, library_path
 
     k = np.concatenate([lk.stiffness for lk in model.linkages])
     c = np.concatenate([lk.damping for lk in model.linkages])
     if model_key(model) == nominal_key:
-        return nominal_plant, k, c, True
+        return nominal_plant.with_physical(physical_vector(model)), k, c, True
     plant = build_plant(model)
     compiled = False
     if compiler() is not None:
@@ -368,9 +369,7 @@ class _WorkerContext:
         self.key = model_key(self.model)
         self.plant = load_or_build(self.model)
         self.uset = UncertaintySet.from_spec(self.spec, self.model)
-        if all(p.low == p.high for p in self.uset.parameters
-               if p.name.startswith(("payload_", "umbilical_"))):
-            compiled_plant(self.plant)  # every sample runs it: its C compiled/loaded once
+        compiled_plant(self.plant)  # every sample runs it: its C compiled/loaded once
         self.Kd, _ = read_gain_file(gpath)
         self.Kc = continuous_from_discrete(self.Kd, self.spec.discretization)
         self.setup_s = time.perf_counter() - t0
@@ -379,12 +378,15 @@ class _WorkerContext:
 
     def linear(self, plant, k, c):
         """The linearization at home of ``plant`` with joint stiffness ``k`` and damping
-        ``c``.  The nominal plant's is kept in memory and on disk beside the model cache
-        (:func:`nominal_linearization`), so a worker process pays it once per machine and a
-        sample that perturbs no model data reuses it."""
+        ``c``.  The nominal plant's (its physical parameters too) is kept in memory and on
+        disk beside the model cache (:func:`nominal_linearization`), so a worker process pays
+        it once per machine and a sample that perturbs no model data reuses it; another
+        member's is one evaluation of the nominal plant's symbolic Jacobian (built once)."""
         from ..analysis.linearize import linearize
 
-        if plant is not self.plant:
+        phys = plant.default_parameters()[4]
+        if (plant.rhs is not self.plant.rhs
+                or not np.array_equal(phys, self.plant.default_parameters()[4])):
             return linearize(plant, stiffness=k, damping=c, dist_point=(0.0, 0.0, 0.0))
         key = (k.tobytes(), c.tobytes())
         if key not in self._linear:
@@ -394,7 +396,8 @@ class _WorkerContext:
 
 def nominal_linearization(plant, key: str, k, c):
     """:func:`aris_ctrl.analysis.linearize.linearize` at home (``dist_point`` at the mass centre)
-    of a plant whose :func:`aris_ctrl.mechanics.plant_cache.model_key` is ``key``, stored as
+    of a plant whose :func:`aris_ctrl.mechanics.plant_cache.model_key` is ``key`` (at its
+    default physical parameters, which enter the file's name with ``k`` and ``c``), stored as
     ``$ARIS_CTRL_CACHE/linear/SHA.npz`` (matrices and signal names, written whole) and
     loaded from there when present."""
     import control as ct
@@ -404,7 +407,9 @@ def nominal_linearization(plant, key: str, k, c):
     from ..numerics.cache import cache_dir
 
     k, c = np.asarray(k, float), np.asarray(c, float)
-    h = hashlib.sha256(f"{key}|{__version__}|".encode() + k.tobytes() + c.tobytes())
+    phys = np.asarray(plant.default_parameters()[4], float)
+    h = hashlib.sha256(f"{key}|{__version__}|".encode() + k.tobytes() + c.tobytes()
+                       + phys.tobytes())
     path = cache_dir() / "linear" / f"{h.hexdigest()[:32]}.npz"
     try:
         with np.load(path, allow_pickle=False) as z:

@@ -4,7 +4,8 @@ Two views of the same question — does the loop hold on the rack that will fly?
 
 **Sampled** (:func:`sampled_analysis`): the nominal point, the corners of the box over the
 design file's ``vertices`` and N seeded quasi-random samples.  Each member is linearized
-exactly (:func:`linearize_member`: the perturbed model's plant, CasADi AD, at the member's
+exactly (:func:`linearize_member`: the design plant at the member's physical parameters,
+CasADi AD, at the member's
 operating pose held by the coils' static forces), given its coils (force constant,
 bandwidth), accelerometer scale factor and extra loop delay (:func:`member_open_loop`,
 :func:`delayed_sampled`, :func:`delayed_continuous`), and closed with the controller —
@@ -114,11 +115,13 @@ def holding_forces(plant, x0, stiffness, damping) -> np.ndarray:
 def linearize_member(pp: PerturbedPlant, plants: dict | None = None) -> ct.StateSpace:
     """The exact linear model of one member of the uncertainty set.
 
-    Builds (once per distinct model, kept in ``plants``) the perturbed model's nonlinear
-    plant and linearizes it at the member's pose, held there by the coils' static forces,
-    with the direct load at the mass centre (``dist_point = 0``, flotor axes).  This is the
-    one function to replace when the physical parameters become inputs of the plant's
-    Functions (then one plant serves every member).
+    The nonlinear plant of the design model (built once per
+    :func:`~aris_ctrl.mechanics.plant_cache.model_key`, which the flotor's mass data and the
+    umbilicals' stiffness and damping do not enter, so one plant and one symbolic Jacobian
+    serve every member) with the member's physical parameters
+    (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical`), linearized at the member's
+    pose, held there by the coils' static forces, with the direct load at the mass centre
+    (``dist_point = 0``, flotor axes).
 
     Parameters
     ----------
@@ -140,7 +143,7 @@ def linearize_member(pp: PerturbedPlant, plants: dict | None = None) -> ct.State
     plants = {} if plants is None else plants
     if key not in plants:
         plants[key] = build_plant(model)
-    plant = plants[key]
+    plant = pp.on(plants[key])
     k = np.concatenate([lk.stiffness for lk in model.linkages])
     c = np.concatenate([lk.damping for lk in model.linkages])
     x0 = np.zeros(12)

@@ -5,7 +5,8 @@ into an :class:`UncertaintySpec`) gives a range for each physical parameter; the
 :class:`UncertaintySet` turns them into a box of named parameters with a nominal point,
 its corners (:meth:`UncertaintySet.vertices`) and seeded quasi-random samples
 (:meth:`UncertaintySet.sample`); :func:`perturb` applies one parameter vector to the design's
-model and coil data (:class:`PerturbedPlant`).
+model and coil data (:class:`PerturbedPlant`; its plant is the design model's plant at its
+physical parameters, :meth:`PerturbedPlant.on`: no rebuild).
 
 Parameters (the keys of ``[uncertainty]``; defaults in brackets)
 -----------------------------------------------------------------
@@ -374,6 +375,10 @@ class PerturbedPlant:
         The parameter vector.
     names : tuple of str
         Its names.
+    physical : ndarray (7 + 2u,)
+        :attr:`model`'s flotor mass and inertia and umbilical stiffness and damping as the
+        plant's ``phys`` input (:data:`aris_ctrl.mechanics.plant.PHYSICAL_LAYOUT`): the
+        nominal plant evaluated there is this member's plant (:meth:`on`).
     """
 
     model: object
@@ -383,10 +388,22 @@ class PerturbedPlant:
     pose: np.ndarray
     theta: np.ndarray
     names: tuple
+    physical: np.ndarray | None = None
 
     def parameters(self) -> dict:
         """``{name: value}`` of :attr:`theta`."""
         return {n: float(v) for n, v in zip(self.names, self.theta, strict=True)}
+
+    def on(self, plant):
+        """``plant`` (the design model's :class:`~aris_ctrl.mechanics.plant.ArisPlant`,
+        compiled or not) with this member's physical parameters: the same Functions, no
+        rebuild (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical`)."""
+        phys = self.physical
+        if phys is None:
+            from ..mechanics.plant import physical_vector
+
+            phys = physical_vector(self.model)
+        return plant.with_physical(phys)
 
 
 def perturb(spec, model, theta, uset: UncertaintySet | None = None) -> PerturbedPlant:
@@ -394,7 +411,9 @@ def perturb(spec, model, theta, uset: UncertaintySet | None = None) -> Perturbed
 
     Only data are changed (``dataclasses.replace`` on :class:`aris_ctrl.model.data.Model`,
     its :class:`~aris_ctrl.model.data.RigidBodyData` and :class:`~aris_ctrl.model.data.Umbilical`,
-    and :class:`~aris_ctrl.design.plant.ActuatorData`); no plant is built here.
+    and :class:`~aris_ctrl.design.plant.ActuatorData`); no plant is built here: the physical
+    parameters are inputs of the plant's Functions, so the design model's plant with
+    :attr:`PerturbedPlant.physical` (:meth:`PerturbedPlant.on`) is the member's plant.
 
     Parameters
     ----------
@@ -411,6 +430,7 @@ def perturb(spec, model, theta, uset: UncertaintySet | None = None) -> Perturbed
     -------
     PerturbedPlant
     """
+    from ..mechanics.plant import physical_vector
     from ..model.data import RigidBodyData
 
     uset = uset if uset is not None else UncertaintySet.from_spec(spec, model)
@@ -438,10 +458,12 @@ def perturb(spec, model, theta, uset: UncertaintySet | None = None) -> Perturbed
     if delay < 0:
         raise ValueError(f"delay_samples must be ≥ 0, got {delay}")
     pose = np.array([v.get(f"pose_{a}", 0.0) for a in _POSE])
-    return PerturbedPlant(model=replace(model, flotor=flotor, umbilicals=umbs), actuators=act,
+    member = replace(model, flotor=flotor, umbilicals=umbs)
+    return PerturbedPlant(model=member, actuators=act,
                           delay_samples=float(delay),
                           accelerometer_scale=float(v.get("accelerometer_scale", 1.0)),
-                          pose=pose, theta=theta.copy(), names=uset.names)
+                          pose=pose, theta=theta.copy(), names=uset.names,
+                          physical=physical_vector(member))
 
 
 def _frozen(a) -> np.ndarray:

@@ -38,6 +38,12 @@ Umbilicals (reference Part Three): each is a parallel spring and damper acting o
 attachment point, ``−K δ − C δ̇`` with δ the point's displacement from its home position
 (isotropic, no preload).
 
+Physical parameters: the flotor's mass and central inertia and every umbilical's stiffness
+and damping are an input of the Functions (``phys``, :data:`PHYSICAL_LAYOUT`), as the joint
+stiffness and damping are, so one build (one cache entry, one compiled library) serves every
+member of an uncertainty set; :meth:`ArisPlant.with_physical` gives the same plant with other
+default values.  The pushrods' and arms' mass data and the geometry stay numbers of the graph.
+
 Loads: torsional springs and dampers at every joint as generalized forces −k q − c q̇
 (an exact potential ½ k q², so energy is conserved; the reference's TORQUE form, eq. 56–60,
 is the same at home where the gimbal axes are orthogonal); the coil force (input, lbf)
@@ -48,7 +54,7 @@ angular acceleration (its angular velocity, ~1e-3 rad/s on orbit, is neglected).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -68,6 +74,8 @@ from .linkage import (
 
 __all__ = [
     "ArisPlant",
+    "PHYSICAL_LAYOUT",
+    "inertia_matrix",
     "TruthModel",
     "build_plant",
     "build_truth",
@@ -87,6 +95,41 @@ OUTPUT_NAMES = ("q", "reach", "transmission", "length", "closure", "energy", "ki
                 "position_S", "udot", "accel", "gap")
 
 
+#: The physical parameters (the Functions' ``phys`` input), in order: name, length (``u``:
+#: the number of umbilicals), unit.  The inertia is ``[I11, I22, I33, I12, I23, I31]``, the
+#: flotor's central inertia in its own frame (the model file's order; the products are the
+#: matrix entries, :func:`inertia_matrix`); the umbilicals are in the model file's order.
+PHYSICAL_LAYOUT = (("flotor_mass", "1", "slug"), ("flotor_inertia", "6", "slug*ft^2"),
+                   ("umbilical_stiffness", "u", "lbf/ft"),
+                   ("umbilical_damping", "u", "lbf*s/ft"))
+
+#: The Functions' parameter inputs after ``x`` and ``w``, by name.
+PARAMETER_INPUTS = ("k", "c", "r_d", "d_frame", "phys")
+
+
+def inertia_matrix(v):
+    """The symmetric 3 × 3 inertia of ``v = [I11, I22, I33, I12, I23, I31]`` (numeric:
+    ndarray; SX: SX), slug·ft²."""
+    if isinstance(v, ca.SX):
+        return ca.vertcat(ca.horzcat(v[0], v[3], v[5]), ca.horzcat(v[3], v[1], v[4]),
+                          ca.horzcat(v[5], v[4], v[2]))
+    a = np.asarray(v, float).ravel()
+    return np.array([[a[0], a[3], a[5]], [a[3], a[1], a[4]], [a[5], a[4], a[2]]])
+
+
+def inertia_vector(I) -> np.ndarray:
+    """``[I11, I22, I33, I12, I23, I31]`` of a symmetric 3 × 3 inertia (slug·ft²)."""
+    I = np.asarray(I, float)
+    return np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[1, 2], I[2, 0]])
+
+
+def physical_vector(model: Model) -> np.ndarray:
+    """The model's physical parameters as the ``phys`` input (:data:`PHYSICAL_LAYOUT`)."""
+    return np.concatenate([[float(model.flotor.mass)], inertia_vector(model.flotor.inertia),
+                           [float(u.stiffness) for u in model.umbilicals],
+                           [float(u.damping) for u in model.umbilicals]])
+
+
 #: Names of the plant's input vector (:func:`aris_ctrl.conventions.plant_input_names`).
 INPUT_NAMES = plant_input_names
 
@@ -101,17 +144,20 @@ class ArisPlant:
     n_act : int
         Number of actuators (linkages).
     rhs : casadi.Function
-        ``(x[12], w[n_act+12], k[6n], c[6n], r_d[3], d_frame) → ẋ[12]``: the simulation
+        ``(x[12], w[n_act+12], k[6n], c[6n], r_d[3], d_frame, phys[7+2u]) → ẋ[12]``: the
+        simulation
         right-hand side; ``w`` is ordered as :func:`INPUT_NAMES` (coil forces lbf, direct
         force lbf and torque lbf·ft, stator acceleration ft/s² and angular acceleration
         rad/s², all in H axes except the direct force/torque, which are in F axes when
         ``d_frame`` = 0 and in H axes when 1); ``r_d`` is the direct force's point of
-        application relative to the mass centre, F axes, ft.
+        application relative to the mass centre, F axes, ft; ``phys`` the physical
+        parameters (:data:`PHYSICAL_LAYOUT`: flotor mass and inertia, each umbilical's
+        stiffness and damping).
     inverse : casadi.Function
         ``(x[12]) → (q[6n], reach[n], transmission[n], length[n])``: the 48 angles on the
         home branch and each linkage's singularity measures (see :func:`chain_inverse`).
     outputs : casadi.Function
-        ``(x, w, k, c, r_d, d_frame) → (q[6n], reach[n], transmission[n], length[n],
+        ``(x, w, k, c, r_d, d_frame, phys) → (q[6n], reach[n], transmission[n], length[n],
         closure[n], energy, kinetic, position_S[3], udot[6], accel[3h], gap[n])``
         (:data:`OUTPUT_NAMES`; by name: :meth:`named_outputs`): closure is each chain's
         forward-kinematics residual (ft or DCM element), energy kinetic + spring (ft·lbf),
@@ -120,16 +166,20 @@ class ArisPlant:
         acceleration (F axes, ft/s²), gap each coil's displacement from home along its
         force line (ft).
     dynamics : casadi.Function
-        ``(q[6n], u_s[6], w, k, c, r_d, d_frame) → (M[6×6], f[6])``: Kane's reduced equations.
+        ``(q[6n], u_s[6], w, k, c, r_d, d_frame, phys) → (M[6×6], f[6])``: Kane's reduced
+        equations.
     constraint_matrix : casadi.Function
         ``q → A_rs`` ((6n−6) × 6).
     joint_rates : casadi.Function
         ``(q, u_s) → q̇`` (6n): every linkage's joint rates from the flotor twist.
     kinetic_energy : casadi.Function
-        ``(q, u_s) → T``, summed body by body (½ m v² + ½ ω·Iω); the ``outputs`` use the
+        ``(q, u_s, phys) → T``, summed body by body (½ m v² + ½ ω·Iω); the ``outputs`` use the
         equal and cheaper ½ u_sᵀ M u_s.
     kane : kane.KaneEquations
         The symbolic equations (for inspection).
+    physical : ndarray (7 + 2u,) or None
+        The physical parameters :meth:`parameters` packs by default; None: the model's
+        (:meth:`with_physical` sets them).
     """
 
     model: Model
@@ -145,13 +195,92 @@ class ArisPlant:
     home_position: np.ndarray
     R_S_H: np.ndarray
     info: dict = field(default_factory=dict)
+    physical: np.ndarray | None = None
 
     @property
     def input_names(self):
         return INPUT_NAMES(self.n_act)
 
+    @property
+    def n_umbilicals(self) -> int:
+        return len(self.model.umbilicals)
+
+    def parameter_slices(self) -> dict:
+        """Name → slice of the packed parameter vector :meth:`parameters`: ``stiffness``,
+        ``damping`` (6n each), ``dist_point`` (3), ``dist_frame`` (1), then the physical
+        parameters of :data:`PHYSICAL_LAYOUT` (``flotor_mass``, ``flotor_inertia``,
+        ``umbilical_stiffness``, ``umbilical_damping``) and ``physical`` (all of them)."""
+        n, u = self.n_act, self.n_umbilicals
+        sizes = [("stiffness", 6 * n), ("damping", 6 * n), ("dist_point", 3),
+                 ("dist_frame", 1), ("flotor_mass", 1), ("flotor_inertia", 6),
+                 ("umbilical_stiffness", u), ("umbilical_damping", u)]
+        out, i = {}, 0
+        for name, m in sizes:
+            out[name] = slice(i, i + m)
+            i += m
+        out["physical"] = slice(12 * n + 4, i)
+        return out
+
+    def nominal_physical(self) -> np.ndarray:
+        """The model's physical parameters (:data:`PHYSICAL_LAYOUT`), shape (7 + 2u,)."""
+        return physical_vector(self.model)
+
+    def physical_parameters(self, flotor_mass=None, flotor_inertia=None,
+                            umbilical_stiffness=None, umbilical_damping=None) -> np.ndarray:
+        """A ``phys`` vector (:data:`PHYSICAL_LAYOUT`): the given values, the others this
+        plant's defaults (:attr:`physical`, else the model's).
+
+        Parameters
+        ----------
+        flotor_mass : float, optional
+            slug.
+        flotor_inertia : array_like (3, 3) or (6,), optional
+            Central inertia in F, slug·ft² (a symmetric matrix or ``[I11, I22, I33, I12,
+            I23, I31]``).
+        umbilical_stiffness, umbilical_damping : float or array_like (u,), optional
+            lbf/ft and lbf·s/ft, per umbilical in the model file's order.
+        """
+        u = self.n_umbilicals
+        phys = (self.nominal_physical() if self.physical is None
+                else np.array(self.physical, float))
+        if flotor_mass is not None:
+            phys[0] = float(flotor_mass)
+        if flotor_inertia is not None:
+            a = np.asarray(flotor_inertia, float)
+            if a.shape == (3, 3):
+                if np.abs(a - a.T).max() > 1e-12 * max(1.0, np.abs(a).max()):
+                    raise ValueError("flotor_inertia must be symmetric")
+                a = inertia_vector(a)
+            if a.shape != (6,):
+                raise ValueError(f"flotor_inertia must be 3 × 3 or 6 values, got {a.shape}")
+            phys[1:7] = a
+        for j, v in ((7, umbilical_stiffness), (7 + u, umbilical_damping)):
+            if v is not None:
+                phys[j:j + u] = np.broadcast_to(np.asarray(v, float), (u,))
+        return phys
+
+    def with_physical(self, phys=None, **values) -> ArisPlant:
+        """This plant (the same Functions, compiled or not, and the same ``info``, whose
+        caches of integrators and linearizations take the parameters as inputs) with other
+        default physical parameters: ``phys`` (7 + 2u, :data:`PHYSICAL_LAYOUT`) or the keyword
+        arguments of :meth:`physical_parameters`.  :meth:`parameters`, and so the simulator,
+        the linearization and the closed-loop validation, then use them."""
+        if phys is None:
+            phys = self.physical_parameters(**values)
+        elif values:
+            raise TypeError("give phys or keyword values, not both")
+        phys = np.array(phys, float).ravel()
+        if phys.shape != (7 + 2 * self.n_umbilicals,):
+            raise ValueError(f"phys must have {7 + 2 * self.n_umbilicals} entries "
+                             f"({PHYSICAL_LAYOUT}), got {phys.shape}")
+        if not np.all(np.isfinite(phys)) or phys[0] <= 0:
+            raise ValueError(f"phys must be finite with a positive mass, got {phys}")
+        phys.setflags(write=False)
+        return replace(self, physical=phys)
+
     def default_parameters(self):
-        """``(k, c, r_d, d_frame)`` from the model file and the reference's test point.
+        """``(k, c, r_d, d_frame, phys)`` from the model file and the reference's test
+        point (:attr:`physical` for ``phys`` when set).
 
         Returns
         -------
@@ -161,20 +290,25 @@ class ArisPlant:
             Direct force's point of application, F axes, ft (:data:`DIST_POINT`).
         d_frame : float
             0: direct force and torque in F axes; 1: in H axes.
+        phys : ndarray (7 + 2u,)
+            Physical parameters (:data:`PHYSICAL_LAYOUT`).
         """
         k = np.concatenate([lk.stiffness for lk in self.model.linkages])
         c = np.concatenate([lk.damping for lk in self.model.linkages])
-        return k, c, np.array(DIST_POINT), 0.0
+        phys = self.nominal_physical() if self.physical is None else np.array(self.physical)
+        return k, c, np.array(DIST_POINT), 0.0, phys
 
     @property
     def n_parameters(self) -> int:
-        """Length of the packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame]``."""
-        return 12 * self.n_act + 4
+        """Length of the packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame,
+        phys (7 + 2u)]``."""
+        return 12 * self.n_act + 11 + 2 * self.n_umbilicals
 
     def parameters(self, stiffness=None, damping=None, dist_point=None,
-                   dist_frame: str = "flotor") -> np.ndarray:
-        """The packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame]`` (the one place
-        it is assembled; :meth:`split_parameters` takes it apart).
+                   dist_frame: str = "flotor", physical=None) -> np.ndarray:
+        """The packed parameter vector ``[k (6n), c (6n), r_d (3), d_frame, phys (7 + 2u)]``
+        (the one place it is assembled; :meth:`split_parameters` takes it apart,
+        :meth:`parameter_slices` names its parts).
 
         Parameters
         ----------
@@ -184,12 +318,15 @@ class ArisPlant:
             Where the direct force acts, F axes, ft; default :data:`DIST_POINT`.
         dist_frame : {"flotor", "stator"}
             Axes of the direct force and torque: F (flotor) or H (stator-fixed home frame).
+        physical : array_like (7 + 2u,), optional
+            Flotor mass and inertia, umbilical stiffness and damping
+            (:data:`PHYSICAL_LAYOUT`); default :attr:`physical`, else the model's.
 
         Returns
         -------
-        ndarray (12n + 4,)
+        ndarray (12n + 11 + 2u,)
         """
-        k, c, rd, _ = self.default_parameters()
+        k, c, rd, _, phys = self.default_parameters()
         if stiffness is not None:
             k = np.broadcast_to(np.asarray(stiffness, float), k.shape).copy()
         if damping is not None:
@@ -198,18 +335,25 @@ class ArisPlant:
             rd = np.asarray(dist_point, float)
         if dist_frame not in ("flotor", "stator"):
             raise ValueError("dist_frame must be 'flotor' or 'stator'")
-        return np.concatenate([k, c, rd, [1.0 if dist_frame == "stator" else 0.0]])
+        if physical is not None:
+            phys = np.asarray(physical, float).ravel()
+            if phys.shape != (7 + 2 * self.n_umbilicals,):
+                raise ValueError(f"physical must have {7 + 2 * self.n_umbilicals} entries "
+                                 f"({PHYSICAL_LAYOUT}), got {phys.shape}")
+        return np.concatenate([k, c, rd, [1.0 if dist_frame == "stator" else 0.0], phys])
 
     def split_parameters(self, P) -> tuple:
-        """``(k, c, r_d, d_frame)`` of a packed parameter vector (numeric or symbolic), as
-        the plant's Functions take them: ``f(x, w, *plant.split_parameters(P))``."""
+        """``(k, c, r_d, d_frame, phys)`` of a packed parameter vector (numeric or symbolic;
+        a 2-D array: one column per point), as the plant's Functions take them:
+        ``f(x, w, *plant.split_parameters(P))``."""
         n = self.n_act
-        return P[:6 * n], P[6 * n:12 * n], P[12 * n:12 * n + 3], P[12 * n + 3]
+        return (P[:6 * n], P[6 * n:12 * n], P[12 * n:12 * n + 3], P[12 * n + 3:12 * n + 4],
+                P[12 * n + 4:])
 
     def named_outputs(self, x, w, P) -> dict:
         """The :attr:`outputs` Function's results by name (:data:`OUTPUT_NAMES`) for state
         ``x``, inputs ``w`` and packed parameters ``P`` (numeric or symbolic)."""
-        args = dict(zip(("k", "c", "r_d", "d_frame"), self.split_parameters(P), strict=True))
+        args = dict(zip(PARAMETER_INPUTS, self.split_parameters(P), strict=True))
         return self.outputs.call({"x": x, "w": w, **args})
 
 
@@ -277,24 +421,33 @@ def _linkage_bodies(ks: kane.KaneSystem, links, q, f_act) -> None:
         ks.force(A3, f_act[i] * ca.SX(lk.coil_direction.reshape(3, 1)))
 
 
-def _flotor(ks: kane.KaneSystem, model: Model, fk, u, R_H, p0, direct, kq, cq, q):
-    """The flotor (orientation through linkage 1, velocities from the twist), the direct
-    disturbance ``(f_d, t_d, r_d, d_frame)``, the joint springs and dampers and the
-    umbilicals; returns the umbilicals' potential energy."""
+def _physical(phys: ca.SX, n_umb: int) -> tuple:
+    """``(mass, inertia (3 × 3), stiffness (u), damping (u))`` of the ``phys`` symbol
+    (:data:`PHYSICAL_LAYOUT`)."""
+    return (phys[0], inertia_matrix(phys[1:7]), phys[7:7 + n_umb],
+            phys[7 + n_umb:7 + 2 * n_umb])
+
+
+def _flotor(ks: kane.KaneSystem, model: Model, fk, u, R_H, p0, direct, kq, cq, q, phys):
+    """The flotor (orientation through linkage 1, velocities from the twist; mass and
+    inertia from ``phys``), the direct disturbance ``(f_d, t_d, r_d, d_frame)``, the joint
+    springs and dampers and the umbilicals (stiffness and damping from ``phys``); returns
+    the umbilicals' potential energy."""
     RH = ca.SX(R_H)
     f_d, t_d, r_d, d_frame = direct
     R_F = fk[0]["R_F"]
     F = ks.frame("F", R_F, ca.mtimes(R_F, u[3:6]), ca.mtimes(R_F, ks.ud[3:6]))
     Fo = ks.point("Fo", fk[0]["Fo"], ca.mtimes(RH, u[0:3]), ca.mtimes(RH, ks.ud[0:3]))
-    ks.body("flotor", F, Fo, model.flotor.mass, model.flotor.inertia)
+    mass, inertia, K_u, C_u = _physical(phys, len(model.umbilicals))
+    ks.body("flotor", F, Fo, mass, inertia)
     _flotor_loads(ks, F, Fo, R_H, f_d, t_d, r_d, d_frame)
     ks.generalized_force(-kq * q - cq * ks.qdot)
     V_umb = ca.SX(0)
-    for umb in model.umbilicals:  # parallel spring-damper at the flotor attachment point
+    for j, umb in enumerate(model.umbilicals):  # parallel spring-damper at the attachment
         Pu = ks.point_fixed_in(F, Fo, umb.flotor_point, umb.name)
         delta = Pu.pos - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
-        ks.force(Pu, -umb.stiffness * delta - umb.damping * Pu.vel)
-        V_umb += 0.5 * umb.stiffness * ca.dot(delta, delta)
+        ks.force(Pu, -K_u[j] * delta - C_u[j] * Pu.vel)
+        V_umb += 0.5 * K_u[j] * ca.dot(delta, delta)
     return V_umb
 
 
@@ -327,7 +480,7 @@ def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, 
         ud = ca.vertcat(ca.mtimes(RHx.T, nud[0:3]), ca.mtimes(R_x.T, nud[3:6]))
         T_x = 0.5 * ca.dot(nu_x, ca.mtimes(M_nu, nu_x))
     rhs = ca.Function("aris_rhs", [x] + params, [ca.vertcat(kin, ud)],
-                      ["x", "w", "k", "c", "r_d", "d_frame"], ["xdot"], {"cse": True})
+                      ["x", "w", *PARAMETER_INPUTS], ["xdot"], {"cse": True})
     inverse = ca.Function("aris_inverse", [x], [q_x, reach, transmission, length], ["x"],
                           ["q", "reach", "transmission", "length"])
 
@@ -342,13 +495,15 @@ def _state_functions(model: Model, ks, eq, fk, q, u, dynamics, params, p0, R_H, 
                                ca.norm_inf(ci[3:12] - ca.vec(R_x))))
     accel, gap = _sensors(model, fk, q, q_x, x, p_x, R_x, ud, a_s, al_s, R_H)
     kinetic = ca.substitute(ks.kinetic_energy(), u, eq.u_full)
-    kinetic_fun = ca.Function("kinetic_energy", [q, u_s], [kinetic], ["q", "u_s"], ["T"])
+    phys = params[-1]
+    kinetic_fun = ca.Function("kinetic_energy", [q, u_s, phys], [kinetic],
+                              ["q", "u_s", "phys"], ["T"])
     V_x = 0.5 * ca.dot(kq * q_x, q_x) + ca.substitute(V_umb, q, q_x)
     outputs = ca.Function(
         "aris_outputs", [x] + params,
         [q_x, reach, transmission, length, ca.vertcat(*closure), T_x + V_x, T_x, p_x, ud,
          accel, gap],
-        ["x", "w", "k", "c", "r_d", "d_frame"], list(OUTPUT_NAMES))
+        ["x", "w", *PARAMETER_INPUTS], list(OUTPUT_NAMES))
     return rhs, inverse, outputs, kinetic_fun
 
 
@@ -385,6 +540,7 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     cq = ca.SX.sym("c", 6 * n_act)
     r_d = ca.SX.sym("r_d", 3)
     d_frame = ca.SX.sym("d_frame")
+    phys = ca.SX.sym("phys", 7 + 2 * len(model.umbilicals))
     f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
     a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
 
@@ -393,12 +549,12 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
     fk = _linkage_constraints(ks, links, q, u, R_H)
     ks.base_motion(acc_origin=ca.mtimes(ca.SX(R_H), a_s), alpha=ca.mtimes(ca.SX(R_H), al_s))
     _linkage_bodies(ks, links, q, f_act)
-    V_umb = _flotor(ks, model, fk, u, R_H, p0, (f_d, t_d, r_d, d_frame), kq, cq, q)
+    V_umb = _flotor(ks, model, fk, u, R_H, p0, (f_d, t_d, r_d, d_frame), kq, cq, q, phys)
     eq = ks.equations()
-    params = [w_in, kq, cq, r_d, d_frame]
+    params = [w_in, kq, cq, r_d, d_frame, phys]
     if formulation == "expanded":
         dynamics = ca.Function("aris_dynamics", [q, u_s] + params, [eq.M, eq.f],
-                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+                               ["q", "u_s", "w", *PARAMETER_INPUTS], ["M", "f"])
     else:
         T = ca.diagcat(ca.SX(R_H), fk[0]["R_F"])
         kin = [_forward_chain(lk, fk[i], q[6 * i:6 * i + 6]) for i, lk in enumerate(links)]
@@ -406,7 +562,7 @@ def build_plant(model: Model, formulation: str = "chains") -> ArisPlant:
                                       ca.mtimes(T, u_s), params, R_H, p0)
         dynamics = ca.Function("aris_dynamics", [q, u_s] + params,
                                [ca.mtimes([T.T, M_nu, T]), ca.mtimes(T.T, f_nu)],
-                               ["q", "u_s", "w", "k", "c", "r_d", "d_frame"], ["M", "f"])
+                               ["q", "u_s", "w", *PARAMETER_INPUTS], ["M", "f"])
     A_fun = ca.Function("A_rs", [q], [eq.A], ["q"], ["A_rs"])
     rates = ca.Function("joint_rates", [q, u_s], [eq.qdot], ["q", "u_s"], ["qdot"])
 
@@ -504,19 +660,20 @@ def _twist_equations(model: Model, kin, Fo, R_F, nu, params, R_H, p0):
     (:func:`~aris_ctrl.mechanics.chains.flotor_twist_equations`) for the linkages'
     kinematics ``kin`` and the flotor at pose (``Fo``, ``R_F``) with twist ``nu`` (S axes)."""
     n_act = model.n_actuators
-    w_in, kq, cq, r_d, d_frame = params
+    w_in, kq, cq, r_d, d_frame, phys = params
+    mass, inertia, K_u, C_u = _physical(phys, len(model.umbilicals))
     RH = ca.SX(R_H)
     f_act, f_d, t_d = w_in[:n_act], w_in[n_act:n_act + 3], w_in[n_act + 3:n_act + 6]
     a_s, al_s = w_in[n_act + 6:n_act + 9], w_in[n_act + 9:n_act + 12]
     F_d = (1 - d_frame) * ca.mtimes(R_F, f_d) + d_frame * ca.mtimes(RH, f_d)
     T_d = (1 - d_frame) * ca.mtimes(R_F, t_d) + d_frame * ca.mtimes(RH, t_d)
     points = []
-    for umb in model.umbilicals:
+    for j, umb in enumerate(model.umbilicals):
         r = ca.mtimes(R_F, ca.SX(umb.flotor_point.reshape(3, 1)))
         delta = Fo + r - ca.SX((p0 + R_H @ umb.flotor_point).reshape(3, 1))
-        points.append((r, delta, umb.stiffness, umb.damping))
+        points.append((r, delta, K_u[j], C_u[j]))
     flotor = FlotorLoads(
-        mass=model.flotor.mass, inertia=model.flotor.inertia, force=F_d,
+        mass=mass, inertia=inertia, force=F_d,
         moment=ca.cross(ca.mtimes(R_F, r_d), F_d) + T_d, points=tuple(points))
     M_nu, f_nu, _ = flotor_twist_equations(
         kin, flotor, Fo, R_F, nu, f_act, kq, cq, ca.mtimes(RH, a_s), ca.mtimes(RH, al_s))

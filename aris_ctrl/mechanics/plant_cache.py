@@ -1,8 +1,10 @@
 """On-disk cache of built plants: the CasADi Functions of an :class:`ArisPlant`.
 
 A cache entry is keyed by everything the derivation depends on — the resolved model data
-(geometry, masses, umbilicals; *not* the joint stiffness or damping, which are run-time
-parameters of every Function), the toolbox version and the CasADi version — and holds one
+(geometry, the linkages' masses, the umbilicals' attachment points; *not* the joint
+stiffness or damping, the flotor's mass and inertia or the umbilicals' stiffness and
+damping, which are run-time parameters of every Function), the toolbox version and the
+CasADi version — so the members of an uncertainty set share one entry; it holds one
 serialized file per Function (:mod:`aris_ctrl.numerics.cache`).  A bad entry is detected,
 removed and rebuilt, never used.  Processes building the same entry at the same moment
 take turns (:func:`aris_ctrl.numerics.secure.entry_lock`): the first builds and stores it,
@@ -35,8 +37,9 @@ FUNCTIONS = ("rhs", "inverse", "outputs", "dynamics", "constraint_matrix", "join
 
 #: Bumped whenever the derivation's code changes what a cached Function computes (the
 #: toolbox version alone does not change between commits): 2 — the accelerometer heads no
-#: longer count the stator's angular acceleration twice.
-DERIVATION_REVISION = 2
+#: longer count the stator's angular acceleration twice; 3 — the flotor's mass and inertia
+#: and the umbilicals' stiffness and damping are a ``phys`` input of the Functions.
+DERIVATION_REVISION = 3
 
 
 def model_key(model: Model, formulation: str = "chains") -> str:
@@ -46,7 +49,11 @@ def model_key(model: Model, formulation: str = "chains") -> str:
     for a in d.get("actuators", []):  # run-time parameters, not part of the derivation
         a.pop("stiffness", None)
         a.pop("damping", None)
-    for k in ("file", "sha256", "variant", "variants", "description", "name"):
+    for u in d.get("umbilicals", []):
+        u.pop("stiffness", None)
+        u.pop("damping", None)
+    d.pop("flotor", None)  # mass and inertia: the ``phys`` input
+    for k in ("file", "sha256", "variant", "variants", "description", "name", "total_mass"):
         d.pop(k, None)
     blob = json.dumps({"model": d, "toolbox": __version__, "casadi": ca.__version__,
                        "revision": DERIVATION_REVISION,
