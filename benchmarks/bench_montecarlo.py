@@ -4,9 +4,10 @@
 Each sample is ``hinf_default`` with a broadband run of ``--duration`` s (default 100) and
 sine dwells at ``--frequencies`` (default 100 Hz only: the design's full set adds minutes of
 low-frequency dwells per sample), under the design's default ``[uncertainty]``
-(``--model perturbed``: payload and umbilicals vary, so each sample builds its plant and runs
-it interpreted) or with the model data fixed (``--model nominal``: the nominal plant, compiled
-when a C compiler exists, is loaded once per worker).  The loop delay is kept at 0–1 extra
+(``--model perturbed``: payload and umbilicals vary) or with the model data fixed (``--model
+nominal``).  Either way every sample runs the design model's plant — loaded from the model
+cache and compiled (or its C loaded) once per worker — at the sample's physical parameters
+(the plant's ``phys`` input).  The loop delay is kept at 0–1 extra
 samples (the design's sampled loop is unstable beyond ~1.2).
 
 Figures: campaign wall time (cluster start, per-worker set-up, samples), samples per minute
@@ -70,7 +71,8 @@ def campaign(design, gains, workers: int, samples: int, out: Path) -> dict:
             "model_s": mean("t_model_s"), "integration_s": mean("t_integration_s"),
             "metrics_s": mean("t_metrics_s"), "sample_wall_s": mean("wall_s"),
             "compiled": all(r["compiled"] for r in recs),
-            "broadband_s": mean("broadband_s")}
+            "broadband_s": mean("broadband_s"),
+            "per_simulated_s": mean("t_integration_s") / mean("broadband_s")}
 
 
 def main():

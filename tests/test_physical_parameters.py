@@ -241,3 +241,26 @@ def test_perturbed_member_is_the_nominal_plant_at_its_parameters(nominal_model,
     member = pp.on(nominal_plant)
     assert member.rhs is nominal_plant.rhs
     np.testing.assert_array_equal(member.default_parameters()[4], pp.physical)
+
+
+def test_linearization_takes_the_physical_parameters(nominal_plant):
+    """``linearize(plant, physical=p)`` is the plant of ``with_physical(p)`` linearized; the
+    umbilicals' stiffness enters the translational stiffness ``M ∂v̇/∂r`` at home as
+    exactly ``−ΣΔK I₃`` (a translation stretches every umbilical by r)."""
+    from aris_ctrl.analysis.linearize import linearize
+
+    p1 = nominal_plant.nominal_physical()
+    n_u = nominal_plant.n_umbilicals
+    dK = np.array([0.4, 1.1, 2.3])[:n_u]
+    p2 = p1.copy()
+    p2[7:7 + n_u] += dK
+    G1 = linearize(nominal_plant, dist_point=(0.0, 0.0, 0.0))
+    G2 = linearize(nominal_plant, dist_point=(0.0, 0.0, 0.0), physical=p2)
+    G2v = linearize(nominal_plant.with_physical(p2), dist_point=(0.0, 0.0, 0.0))
+    assert np.array_equal(G2.A, G2v.A) and np.array_equal(G2.B, G2v.B)
+    k, c, rd, df, _ = nominal_plant.default_parameters()
+    M = np.array(nominal_plant.dynamics(np.zeros(48), np.zeros(6), np.zeros(20), k, c, rd,
+                                        df, p1)[0])
+    dKt = M[0:3] @ (G2.A[6:12, 0:3] - G1.A[6:12, 0:3])
+    want = -dK.sum() * np.eye(3)
+    assert np.abs(dKt - want).max() <= 1e-12 * dK.sum()

@@ -71,7 +71,8 @@ class OperatingPoint:
     w : ndarray (n_inputs,)
         Inputs.
     params : ndarray
-        ``[k (6n), c (6n), r_d (3), d_frame]`` as the plant Functions take them.
+        ``[k (6n), c (6n), r_d (3), d_frame, phys (7 + 2u)]`` as the plant Functions take
+        them (:meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`).
     """
 
     x: np.ndarray
@@ -183,14 +184,17 @@ def compiled_linearization(plant: ArisPlant, all_angles: bool = False, cache_dir
 
 
 def operating_point(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=None,
-                    dist_point=None, dist_frame="flotor") -> OperatingPoint:
+                    dist_point=None, dist_frame="flotor", physical=None) -> OperatingPoint:
     """Assemble an operating point (home at rest with no input by default; the parameters
-    as :meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`)."""
+    as :meth:`~aris_ctrl.mechanics.plant.ArisPlant.parameters`, ``physical`` the flotor's
+    mass data and the umbilicals' stiffness and damping,
+    :data:`~aris_ctrl.mechanics.plant.PHYSICAL_LAYOUT`)."""
     x0 = np.zeros(12) if x0 is None else np.asarray(x0, float).ravel()
     w0 = np.zeros(plant.n_act + 12) if w0 is None else _input_vector(plant, w0)
     if x0.shape != (12,) or w0.shape != (plant.n_act + 12,):
         raise ValueError(f"x0 must have 12 and w0 {plant.n_act + 12} entries")
-    return OperatingPoint(x0, w0, plant.parameters(stiffness, damping, dist_point, dist_frame))
+    return OperatingPoint(x0, w0, plant.parameters(stiffness, damping, dist_point, dist_frame,
+                                                   physical))
 
 
 def _input_vector(plant: ArisPlant, w0) -> np.ndarray:
@@ -320,7 +324,7 @@ def joint_coordinate_transform(plant: ArisPlant, x0=None) -> np.ndarray:
 
 
 def linearize(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=None,
-              dist_point=None, dist_frame="flotor", all_angles: bool = False,
+              dist_point=None, dist_frame="flotor", physical=None, all_angles: bool = False,
               coordinates: str = "pose", equilibrium_tol: float = 1e-9,
               name: str | None = None) -> ct.StateSpace:
     """Linearize about an equilibrium (home at rest by default).
@@ -337,6 +341,11 @@ def linearize(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=Non
         Operating inputs (name → value for a dict).
     stiffness, damping, dist_point, dist_frame :
         As for :func:`aris_ctrl.analysis.simulate.simulate` (default: the model file's).
+    physical : array_like (7 + 2u,), optional
+        The flotor's mass and inertia and each umbilical's stiffness and damping
+        (:data:`~aris_ctrl.mechanics.plant.PHYSICAL_LAYOUT`; default the plant's,
+        :meth:`~aris_ctrl.mechanics.plant.ArisPlant.with_physical`).  The linearization is
+        exact AD at any of them: one symbolic Jacobian per plant serves all.
     all_angles : bool
         Output all 6n joint angles instead of actuator 1's six.
     coordinates : {"pose", "joint"}
@@ -358,7 +367,7 @@ def linearize(plant: ArisPlant, x0=None, w0=None, *, stiffness=None, damping=Non
     if coordinates not in COORDINATES:
         raise ValueError(f"coordinates must be one of {COORDINATES}, got {coordinates!r}")
     op = operating_point(plant, x0, w0, stiffness=stiffness, damping=damping,
-                         dist_point=dist_point, dist_frame=dist_frame)
+                         dist_point=dist_point, dist_frame=dist_frame, physical=physical)
     check_configuration(plant, op.x)
     A, B, C, D, f0 = linear_matrices(plant, op, all_angles)
     if not np.all(np.isfinite(f0)) or np.abs(f0).max() > equilibrium_tol:
