@@ -131,6 +131,27 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
         assert np.abs(va - vb).max() <= 1e-12 * max(1.0, np.abs(va).max()), name
 
 
+def test_compiled_plant_keeps_the_physical_parameters(single_plant, cache_dir):
+    """A plant of ``with_physical`` gets its parent's compiled Functions (no new library)
+    with its own default parameters, and the simulator follows them: twice the flotor's
+    mass, half the displacement under a constant force at the mass centre (to the linkage's
+    1.5 % share of the mass)."""
+    from aris_ctrl.analysis.simulate import Signal, simulate
+
+    cp = compiled.compiled_plant(single_plant, cache_dir)
+    heavy = single_plant.with_physical(flotor_mass=2.0 * single_plant.model.flotor.mass)
+    ch = compiled.compiled_plant(heavy, cache_dir)
+    assert ch.rhs is cp.rhs and ch.rhs.class_name() == "External"
+    assert ch.physical is heavy.physical and cp.physical is None
+    assert compiled.compiled_plant(single_plant, cache_dir) is cp  # the parent's copy intact
+    grid = np.linspace(0.0, 1.0, 21)
+    inputs = {"fd_x": Signal.constant(1.0)}
+    a, b = simulate(heavy, grid, inputs), simulate(ch, grid, inputs)
+    assert np.abs(a.x - b.x).max() <= 1e-12 * np.abs(a.x).max()
+    light = simulate(cp, grid, inputs)
+    assert b.x[-1, 0] / light.x[-1, 0] == pytest.approx(0.5, abs=0.01)
+
+
 def test_cache_reuses_the_library(single_plant, cache_dir):
     f = compiled.guarded_rhs(single_plant, compile=False)
     lib = codegen.library_path(f, cache_dir, jacobian=False)

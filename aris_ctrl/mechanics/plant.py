@@ -75,7 +75,10 @@ from .linkage import (
 __all__ = [
     "ArisPlant",
     "PHYSICAL_LAYOUT",
+    "PARAMETER_INPUTS",
     "inertia_matrix",
+    "inertia_vector",
+    "physical_vector",
     "TruthModel",
     "build_plant",
     "build_truth",
@@ -145,8 +148,7 @@ class ArisPlant:
         Number of actuators (linkages).
     rhs : casadi.Function
         ``(x[12], w[n_act+12], k[6n], c[6n], r_d[3], d_frame, phys[7+2u]) → ẋ[12]``: the
-        simulation
-        right-hand side; ``w`` is ordered as :func:`INPUT_NAMES` (coil forces lbf, direct
+        simulation right-hand side; ``w`` is ordered as :func:`INPUT_NAMES` (coil forces lbf, direct
         force lbf and torque lbf·ft, stator acceleration ft/s² and angular acceleration
         rad/s², all in H axes except the direct force/torque, which are in F axes when
         ``d_frame`` = 0 and in H axes when 1); ``r_d`` is the direct force's point of
