@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from ..errors import DesignFileError
 
 __all__ = ["Option", "Method", "REGISTRY", "METHOD_NAMES", "DESIGN_OPTIONS",
-           "SYNTHESIS_KEYS", "output_feedback_methods", "method_options"]
+           "SYNTHESIS_KEYS", "output_feedback_methods", "method_options", "REDUCTION_OPTIONS"]
 
 
 @dataclass(frozen=True)
@@ -101,10 +101,27 @@ DESIGN_OPTIONS = (
            doc="the digital loop's delay in sample periods (a Padé model in the plant)"),
 )
 
+# --------------------------------------------------------------------------- reduction
+# (issue 14, item 4; branch lmi) — keys of every output-feedback method, applied by
+# aris_ctrl.design.synthesis.synthesize after the method: keyword defaults of synthesize().
+#: ``[synthesis]`` keys of controller order reduction (:mod:`aris_ctrl.design.reduction`).
+REDUCTION_OPTIONS = (
+    Option("controller_order", "number", 0.0, minimum=0.0,
+           doc="states of the reduced controller (closed-loop weighted balanced "
+               "truncation, the closed loop recomputed); 0: full order"),
+    Option("reduce_auto", "boolean", False,
+           doc="reduce to the smallest order that keeps the achieved H∞ norm within "
+               "reduction_tolerance and the continuous loop's disk margins within it"),
+    Option("reduction_tolerance", "number", 0.02, positive=True,
+           doc="reduce_auto: allowed relative rise of the norm and fall of the margins"),
+)
+# --------------------------------------------------------------------------- end reduction
+
 #: Every key a ``[synthesis]`` table may hold: name → :class:`Option`.
 SYNTHESIS_KEYS: dict[str, Option] = {
     **{o.name: o for m in REGISTRY.values() for o in m.options},
     **{o.name: o for o in DESIGN_OPTIONS},
+    **{o.name: o for o in REDUCTION_OPTIONS},
 }
 
 
@@ -117,7 +134,9 @@ def method_options(method: str, synthesis: dict, path=None) -> dict:
     """The options of ``method`` found in a ``[synthesis]`` table.
 
     Keys of other methods (a design file's ``compare`` methods share the table) and of the
-    design plant (:data:`DESIGN_OPTIONS`) are left out; any other key is an error.
+    design plant (:data:`DESIGN_OPTIONS`) are left out; the reduction keys
+    (:data:`REDUCTION_OPTIONS`) present are kept for every method (``synthesize`` takes
+    them); any other key is an error.
 
     Parameters
     ----------
@@ -140,5 +159,5 @@ def method_options(method: str, synthesis: dict, path=None) -> dict:
         if key not in SYNTHESIS_KEYS:
             raise DesignFileError(path or "<design>", "synthesis", key,
                                   f"a known option ({', '.join(sorted(SYNTHESIS_KEYS))})")
-    own = {o.name for o in REGISTRY[method].options}
+    own = {o.name for o in REGISTRY[method].options} | {o.name for o in REDUCTION_OPTIONS}
     return {k: v for k, v in synthesis.items() if k in own}

@@ -567,9 +567,43 @@ def classical(dp: DesignPlant, acceleration_gain: float = 2.0,
 METHODS = {name: globals()[name] for name in REGISTRY}
 
 
-def synthesize(dp: DesignPlant, method: str, **options) -> SynthesisResult:
-    """Run the synthesis ``method`` (a key of :data:`METHODS`) with its options."""
+def synthesize(dp: DesignPlant, method: str, controller_order: float = 0.0,
+               reduce_auto: bool = False, reduction_tolerance: float = 0.02,
+               **options) -> SynthesisResult:
+    """Run the synthesis ``method`` (a key of :data:`METHODS`) with its options.
+
+    ``controller_order`` > 0 or ``reduce_auto`` then reduce the output-feedback controller
+    (:mod:`aris_ctrl.design.reduction`: balanced truncation weighted by the closed loop
+    ``y ← w``; :data:`aris_ctrl.design.methods.REDUCTION_OPTIONS`): to that order, or to the
+    smallest order whose closed loop on the full design plant keeps the achieved H∞ norm
+    within ``(1 + reduction_tolerance)`` and the continuous loop's disk margins within
+    ``(1 − reduction_tolerance)`` of the full order's.  The result's norms are those of the
+    reduced controller, recomputed; ``solver["reduction"]`` records the full order's.
+    """
     if method not in METHODS:
         raise SynthesisError(f"unknown synthesis method {method!r} (known: "
                              f"{', '.join(METHODS)})", method=method, status="unknown")
-    return METHODS[method](dp, **options)
+    res = METHODS[method](dp, **options)
+    if controller_order or reduce_auto:
+        res = _reduced(dp, res, int(controller_order), reduce_auto, reduction_tolerance)
+    return res
+
+
+def _reduced(dp: DesignPlant, res: SynthesisResult, order: int, auto: bool,
+             tolerance: float) -> SynthesisResult:
+    """``res`` with its controller reduced (:func:`synthesize`), checked on the full plant."""
+    from .reduction import reduce_controller, smallest_order
+
+    t0 = time.perf_counter() - res.time
+    if res.state_feedback:
+        raise SynthesisError(f"{res.method}: controller_order / reduce_auto apply to "
+                             "output-feedback controllers", method=res.method,
+                             status="reduction")
+    if auto:
+        rc = smallest_order(dp, res.controller, tolerance=tolerance)["chosen"]
+    else:
+        rc = reduce_controller(dp.P, res.controller, dp.nmeas, dp.ncon, order)
+    info = {**res.solver, "reduction": {**rc.summary(), "auto": auto, "tolerance": tolerance},
+            "controller_order_full": rc.full_order, "hinf_full_order": rc.full_hinf,
+            "reduction_weighting": rc.weighting}
+    return _finish(dp, res.method, rc.controller, res.gamma, t0, info, res.norm_type)
