@@ -25,8 +25,9 @@ class Option:
     Attributes
     ----------
     name : str
-    kind : {"number", "boolean"}
-    default : float or bool
+    kind : {"number", "boolean", "table"}
+        ``"table"``: a sub-table (``[synthesis.NAME]``), checked by its method's parser.
+    default : float or bool or None
     minimum : float, optional
         Smallest allowed value (numbers).
     positive : bool
@@ -36,7 +37,7 @@ class Option:
 
     name: str
     kind: str
-    default: float | bool
+    default: float | bool | None
     minimum: float | None = None
     positive: bool = False
     doc: str = ""
@@ -72,6 +73,15 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
     Method("hinf_lmi_state", False, (_TIME_LIMIT,),
            doc="H∞ state feedback by the bounded-real lemma"),
+    # ---- LMI-only designs (issue 14, item 3; branch lmi) ------------------------------
+    Method("hinf_lmi_region", True, (
+        Option("pole_region", "table", None,
+               doc="[synthesis.pole_region]: sigma (1/s), zeta, omega_max (rad/s) — "
+                   "closed-loop poles with Re λ ≤ −sigma, damping ≥ zeta, |λ| ≤ omega_max"),
+        _TIME_LIMIT),
+        doc="H∞ output feedback with regional pole placement (Chilali–Gahinet LMI regions, "
+            "common Lyapunov matrix; aris_ctrl.design.lmi_regions)"),
+    # ---- end LMI-only designs ----------------------------------------------------------
     Method("classical", True, (
         Option("acceleration_gain", "number", 2.0, minimum=0.0,
                doc="g, translations: apparent mass (1 + g)·m below the roll-off"),

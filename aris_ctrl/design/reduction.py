@@ -65,7 +65,7 @@ from .scaling import balanced
 
 __all__ = ["ReducedController", "hankel_singular_values", "balanced_truncation",
            "truncation_bound", "closed_loop_weights", "weighted_balanced_truncation",
-           "reduce_controller", "smallest_order", "WEIGHTINGS"]
+           "reduce_controller", "smallest_order", "loop_disk_margins", "WEIGHTINGS"]
 
 #: The closed-loop weightings :func:`closed_loop_weights` knows, and ``"none"``.
 WEIGHTINGS = ("none", "input", "performance", "stability")
@@ -366,7 +366,7 @@ def reduce_controller(P: ct.StateSpace, K: ct.StateSpace, nmeas: int, ncon: int,
                              hinf=hn, full_hinf=full_hinf, bound=bound, singular_values=sv)
 
 
-def _margins(dp, G, K_phys, freqs_hz) -> dict:
+def loop_disk_margins(dp, G, K_phys, freqs_hz) -> dict:
     """Multiloop balanced disk margins at the coil commands and at the measurements of the
     physical loop (``K_phys`` continuous, or discrete: the loop sampled with a zero-order
     hold), 0 when that loop is unstable."""
@@ -446,7 +446,7 @@ def smallest_order(dp, K: ct.StateSpace, *, weighting: str = "input", tolerance:
         Kp = dp.to_physical(rc.controller)
         if sample_time:
             Kp = discretize(Kp, sample_time, discretization)
-        rc.margins = _margins(dp, G, Kp, f)
+        rc.margins = loop_disk_margins(dp, G, Kp, f)
 
     full = reduce_controller(P, K, nmeas, ncon, n, weighting)
     if not full.stable:

@@ -167,7 +167,13 @@ def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
             rd.fail("synthesis", key, f"an option of the design's method(s) "
                     f"({', '.join(sorted(used))}); it is one of {', '.join(takers)}")
         opt = SYNTHESIS_KEYS[key]
-        if opt.kind == "boolean":
+        if opt.kind == "table":  # [synthesis.pole_region] (aris_ctrl.design.lmi_regions)
+            from .lmi_regions import PoleRegion
+
+            tab = rd.section(f"synthesis.{key}", {"sigma", "zeta", "omega_max"})
+            PoleRegion.from_table(tab, rd.path)
+            synthesis[key] = dict(tab)
+        elif opt.kind == "boolean":
             synthesis[key] = rd.boolean(sy, "synthesis", key, opt.default)
         else:
             synthesis[key] = rd.number(sy, "synthesis", key, positive=opt.positive,

@@ -540,6 +540,26 @@ def _reconstruct(A, B2, C2, X, Y, Ah, Bh, Ch, Dk, info, rtol=1e-9):
     return ct.ss(Ak, Bk, Ck, Dk)
 
 
+# --------------------------------------------------------------------------- LMI regions
+def hinf_lmi_region(dp: DesignPlant, pole_region: dict | None = None,
+                    time_limit: float = 600.0) -> SynthesisResult:
+    """H∞ output feedback with the closed-loop poles in ``[synthesis.pole_region]``
+    (:func:`aris_ctrl.design.lmi_regions.region_output_feedback`: Scherer–Gahinet–Chilali
+    change of variables with a common Lyapunov matrix, conservative); ``gamma`` the LMI's
+    bound, ``solver["in_region"]`` whether the achieved closed loop's poles are in it."""
+    from .lmi_regions import PoleRegion, region_output_feedback
+
+    t0 = time.perf_counter()
+    check_well_posed(dp, "hinf_lmi_region", need_regular=False)
+    region = PoleRegion.from_table(pole_region) if pole_region else None
+    r = region_output_feedback(dp.P, dp.nmeas, dp.ncon, region, time_limit=time_limit)
+    info = {**{k: v for k, v in r.info.items() if not isinstance(v, list)},
+            "in_region": bool(r.info.get("in_region", [True])[0]),
+            "solver": f"cvxpy/{r.info['solver']} (change of variables, pole region)"}
+    info.update({f"region_{k}": v for k, v in (r.info.get("region") or [{}])[0].items()})
+    return _finish(dp, "hinf_lmi_region", r.controller, r.gamma, t0, info, "inf")
+
+
 # --------------------------------------------------------------------------- classical
 def classical(dp: DesignPlant, acceleration_gain: float = 2.0,
               acceleration_gain_rotation: float = 2.0, acceleration_rolloff_hz: float = 10.0,
