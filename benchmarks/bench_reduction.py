@@ -43,8 +43,8 @@ def main(argv=None):
     print(f"hinf: {res.controller.nstates} states, γ claimed {res.gamma:.5g}, achieved "
           f"{res.hinf:.5g} ({time.perf_counter() - t:.1f} s)", flush=True)
     K = res.controller
-    print("\n| order | " + " | ".join(w for w in rd.WEIGHTINGS) + " |\n|---" * (
-        len(rd.WEIGHTINGS) + 1) + "|")
+    print("\n| order | " + " | ".join(rd.WEIGHTINGS) + " |\n"
+          + "|---" * (len(rd.WEIGHTINGS) + 1) + "|")
     weights = {w: rd.closed_loop_weights(dp.P, K, dp.nmeas, dp.ncon, w) for w in rd.WEIGHTINGS}
     for o in ORDERS:
         cells = []

@@ -128,6 +128,12 @@ def _lqr_h2(P, w_idx):
 def test_mixed_h2_hinf_inactive_bound_is_lqr_and_active_bound_holds():
     """Khargonekar–Rotea: with no (or a loose) H∞ bound the optimum is the H2-optimal state
     feedback (the LQR cost √tr(B₂ᵀSB₂)); with an active bound it holds and H2 rises."""
+    for stiff in (-15.0, -200.0):  # plants the LMI frequency-scales (ω₀ = 4, 16)
+        Pf = _toy(a=stiff)
+        fr = lr.mixed_h2_hinf_state_feedback(Pf, 1, 1, [0], [0, 1], None)
+        assert fr.info["omega0"] != 1.0
+        assert fr.h2_bound == pytest.approx(_lqr_h2(Pf, [0]), rel=1e-4)
+        assert fr.h2[0] == pytest.approx(_lqr_h2(Pf, [0]), rel=1e-4)
     P = _toy()
     lqr_cost = _lqr_h2(P, [0])
     free = lr.mixed_h2_hinf_state_feedback(P, 1, 1, [0], [0, 1], None)

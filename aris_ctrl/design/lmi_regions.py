@@ -500,10 +500,10 @@ def mixed_h2_hinf_state_feedback(P: ct.StateSpace, nmeas: int, ncon: int, h2_inp
     zi = slice(None) if hinf_outputs is None else list(hinf_outputs)
     for v in verts:
         v.update(hinf_w=wi, hinf_z=zi)
-    # H2 norms scale by 1/√ω₀ under s → ω₀ s: the bound is mapped back
+    # ‖P(ω₀ ·)‖₂ = ‖P‖₂ / √ω₀: the bound is mapped back
     Fs, gam, h2b, info = _state_feedback(verts, gamma=gamma, minimise_gamma=False, h2=h2,
                                          bound=bound, time_limit=time_limit)
-    h2b = h2b / math.sqrt(sp.omega0)
+    h2b = h2b * math.sqrt(sp.omega0)
     res = _sf_result([P], nmeas, ncon, sp, Fs, gam, h2b, info, t0, h2=h2)
     Ps = _state_plant(P, ncon, nmeas)
     CL = Ps.lft(res.controller, nu=ncon, ny=P.nstates)
