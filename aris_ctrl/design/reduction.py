@@ -369,7 +369,24 @@ def reduce_controller(P: ct.StateSpace, K: ct.StateSpace, nmeas: int, ncon: int,
 def loop_disk_margins(dp, G, K_phys, freqs_hz) -> dict:
     """Multiloop balanced disk margins at the coil commands and at the measurements of the
     physical loop (``K_phys`` continuous, or discrete: the loop sampled with a zero-order
-    hold), 0 when that loop is unstable."""
+    hold), 0 when that loop is unstable.
+
+    Parameters
+    ----------
+    dp : DesignPlant
+        For the loop's stability (:meth:`~aris_ctrl.design.plant.DesignPlant.closed_loop`).
+    G : control.StateSpace
+        Commands (A) → measurements (ft/s², ft), continuous.
+    K_phys : control.StateSpace
+        Measurements → commands, physical units (``dp.to_physical``), continuous or sampled.
+    freqs_hz : array_like
+        Grid, Hz (refined near each minimum).
+
+    Returns
+    -------
+    dict
+        ``alpha_in``, ``alpha_in_hz``, ``alpha_out``, ``alpha_out_hz``, ``loop_stable``.
+    """
     from .margins import disk_margin, loop_transfer, sampled_loop_plant
 
     sampled = K_phys.dt not in (0, None)
