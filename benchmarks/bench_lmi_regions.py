@@ -128,7 +128,7 @@ def part_multi():
     for P in Ps:
         S = lr._state_plant(P, nc, nm)  # noqa: SLF001 - benchmark only
         nom_at.append(lr.closed_loop_norm(S, nom.controller, P.nstates, nc)[1])
-    mo = lr.multi_model_output_feedback(Ps, nm, nc)
+    mo = lr.multi_model_output_feedback(Ps, nm, nc, state_feedback=mm)
     from aris_ctrl.design import synthesis as syn
 
     ric = syn.hinf(dps[0])

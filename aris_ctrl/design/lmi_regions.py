@@ -631,12 +631,16 @@ def common_certificate(closed_loops, *, bound: float = 1e6, eps: float = 1e-8,
 
 
 def multi_model_output_feedback(plants, nmeas: int, ncon: int, *, time_limit: float = 600.0,
-                                bound: float = 1e6) -> LMIResult:
+                                bound: float = 1e6,
+                                state_feedback: LMIResult | None = None) -> LMIResult:
     """Output feedback for a set of plants: the multi-model state-feedback gain
     (:func:`multi_model_state_feedback`) on a Kalman estimator designed at the nominal plant
     (``plants[0]``: process noise ``B1 w``, measurement noise ``D21 w``), then
     :func:`common_certificate` over every vertex's closed loop (module notes: what is and is
     not guaranteed).
+
+    ``state_feedback``: a :func:`multi_model_state_feedback` result for the same plants, if
+    already computed.
 
     Returns
     -------
@@ -646,7 +650,8 @@ def multi_model_output_feedback(plants, nmeas: int, ncon: int, *, time_limit: fl
     """
     t0 = time.perf_counter()
     plants = list(plants)
-    sf = multi_model_state_feedback(plants, nmeas, ncon, time_limit=time_limit, bound=bound)
+    sf = state_feedback if state_feedback is not None else multi_model_state_feedback(
+        plants, nmeas, ncon, time_limit=time_limit, bound=bound)
     sp = scale_plant(plants[0], nmeas, ncon, frequency=False)
     A, B1, B2, C1, C2, D11, D12, D21, D22 = sp.blocks()
     try:
