@@ -161,8 +161,11 @@ def test_pole_region_method_from_a_design_file(tmp_path):
 
     text = (designs_dir() / "hinf_default.toml").read_text().replace(
         'model = "../models/', f'model = "{designs_dir().parent}/models/', 1).replace(
-        'method = "hinf"', 'method = "hinf_lmi_region"', 1).replace(
-        "suboptimality = 1.2", "", 1)
+        'method = "hinf"', 'method = "hinf_lmi_region"', 1)
+    # the shipped file's [synthesis] holds hinf's own options: keep only the common one
+    head, rest = text.split("\n[synthesis]\n", 1)
+    tail = rest[rest.index("\n[", 0):]
+    text = head + "\n[synthesis]\ndelay_samples = 1.0\n" + tail
     f = tmp_path / "d.toml"
     f.write_text(text + "\n[synthesis.pole_region]\nsigma = 0.5\nzeta = 0.7\nomega_max = 5.0\n")
     spec = load_design(f)
