@@ -56,11 +56,19 @@ figs["loop_shapes.png"]
 figs["disk_margin.png"]
 
 # %% [markdown]
-# The solver's claimed γ is never trusted: the toolbox reports the norm achieved by the
-# closed loop itself (sb10ad's central controller can miss its claim by a fraction of a per
-# cent on this 54-state plant).
+# The solver's claim is never trusted: the toolbox recomputes it from the closed loop.  The
+# shipped design is H∞ loop shaping (McFarlane–Glover), whose claim is on the shaped loop's
+# normalised-coprime-factor norm: γ claimed against 1/b achieved, b the stability margin
+# recomputed from the loop.  The weighted design plant's norm is printed too, but this design
+# does not minimise it, so no γ is claimed for it.
 
 # %%
-print(f"γ claimed {m['gamma_claimed']:.4f}, achieved {m['norm']:.4f} "
-      f"({100 * (m['norm'] / m['gamma_claimed'] - 1):+.2f} %)")
+sol = m["solver"]
+if sol.get("ncf_margin") is not None:
+    print(f"NCF γ claimed {sol['ncf_gamma']:.4f} (γ_min {sol['gamma_min']:.4f}), achieved "
+          f"1/b {1 / sol['ncf_margin']:.4f}; weighted plant's norm {m['norm']:.4g}")
+    assert 1 / sol["ncf_margin"] <= sol["ncf_gamma"] * (1 + 1e-6)
+else:
+    print(f"γ claimed {m['gamma_claimed']:.4f}, achieved {m['norm']:.4f} "
+          f"({100 * (m['norm'] / m['gamma_claimed'] - 1):+.2f} %)")
 assert m["norm"] < float("inf")  # finite: the closed loop is stable

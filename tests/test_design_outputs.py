@@ -161,7 +161,8 @@ def test_octave_closes_the_exported_plant_with_the_toolbox_controller(runs, tmp_
 
     gamma_opt = syn.hinf(rep.design_plant, suboptimality=1.2).solver["gamma_optimal"]
     oct_gamma, oct_norm = float(vals["hinfsyn_gamma"]), float(vals["hinfsyn_norm"])
-    print(f"toolbox: γ_opt {gamma_opt:.6g}, claimed {ours.gamma:.6g}, achieved "
+    claimed = "none (loop shaping)" if ours.gamma is None else f"{ours.gamma:.6g}"
+    print(f"toolbox: γ_opt {gamma_opt:.6g}, claimed {claimed}, achieved "
           f"{ours.norm:.6g}; Octave: lft+norm of the toolbox's controller {octave_norm:.6g}, "
           f"its own hinfsyn γ {oct_gamma:.6g}, achieved {oct_norm:.6g}")
     assert octave_norm == pytest.approx(ours.norm, rel=1e-3)

@@ -108,6 +108,12 @@ def test_shipped_loop_shaping_design_achieves_its_margin(aris_design_plant):
     assert opts["loop_shaping"] is True
     r = syn.synthesize(dp, "hinf", **opts)
     s = r.solver
-    assert s["gamma"] == pytest.approx(opts["suboptimality"] * s["gamma_min"], rel=1e-12)
+    assert s["ncf_gamma"] == pytest.approx(opts["suboptimality"] * s["gamma_min"], rel=1e-12)
     assert s["ncf_margin"] >= s["ncf_margin_claimed"] * (1 - 1e-6)
     assert s["max_closed_loop_real_part"] < 0
+    # the NCF γ bounds the shaped loop, not the weighted plant: no γ is claimed for the norm
+    # the report prints beside it, and the report says which is which
+    assert r.gamma is None and r.summary()["gamma_claimed"] is None
+    from aris_ctrl.report.report import ncf_line
+    line = ncf_line(r.summary())
+    assert f"{1.0 / s['ncf_margin']:.4f}" in line and f"{s['ncf_gamma']:.4f}" in line

@@ -137,11 +137,14 @@ def _num(v):
 
 
 def _print_merits(merits: dict) -> None:
-    from ..report.report import failed_checks
+    from ..report.report import failed_checks, ncf_line
 
     print(f"design {merits['name']} ({merits['method']}): γ claimed "
           f"{_num(merits.get('gamma_claimed'))}, closed-loop {merits.get('norm_type')}-norm "
           f"achieved {_num(merits.get('norm'))}")
+    ncf = ncf_line(merits)
+    if ncf:
+        print(ncf)
     lin = merits["transmissibility_linear_db"]
     print("transmissibility, linear (sampled) dB:  " + "  ".join(
         f"{f:g} Hz: " + "/".join(f"{v:.0f}" for v in row)

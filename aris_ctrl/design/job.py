@@ -315,6 +315,9 @@ def _provenance(report: DesignReport, model) -> dict:
             "units": {"inputs": "ft/s^2 (accelerometer heads, F axes), ft (gaps)",
                       "outputs": "A (coil current commands)"},
             "created": created_stamp()}
+    if res.solver.get("ncf_margin") is not None:  # H∞ loop shaping: its own claim and check
+        prov["loop_shaping"] = {k: res.solver.get(k) for k in
+                                ("ncf_gamma", "gamma_min", "ncf_margin", "ncf_margin_claimed")}
     if report.validation is not None:
         prov["validation"] = report.validation.summary()
     if report.requirement is not None:

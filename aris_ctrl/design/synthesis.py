@@ -287,7 +287,8 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
     (:func:`_hinf_loop_shaping`): the classical loop of :func:`classical` (the remaining
     keywords, same units) is the shaping ``W2``, the normalised-coprime-factor robust
     stabilisation repairs its crossover at ``suboptimality · γ_min`` (default 1.1 there);
-    ``gamma`` is that γ, ``solver["ncf_margin"]`` the achieved margin ``b ≥ 1/γ``.
+    ``solver["ncf_gamma"]`` is that γ, ``solver["ncf_margin"]`` the achieved margin
+    ``b ≥ 1/γ``; ``gamma`` is None (nothing is claimed for the weighted plant's norm).
     """
     from slycot import sb10ad
 
@@ -352,8 +353,11 @@ def _hinf_loop_shaping(dp: DesignPlant, suboptimality, acceleration_gain, rollof
                               position_gain, blend_hz)
     K, info = loop_shaping_controller(dp, -Kc, suboptimality)
     info = {"solver": "McFarlane-Glover (scipy solve_continuous_are)", "status": "ok",
-            **info}
-    return _finish(dp, "hinf", K, info["gamma"], t0, info, "inf")
+            **{("ncf_gamma" if k == "gamma" else k): v for k, v in info.items()}}
+    # the claim is on the shaped loop's coprime-factor norm (ncf_gamma, achieved 1/ncf_margin),
+    # not on the weighted design plant's norm, which this design does not minimise: no γ is
+    # claimed for the latter (None), so no report compares the two
+    return _finish(dp, "hinf", K, None, t0, info, "inf")
 
 
 # --------------------------------------------------------------------------- scaling

@@ -240,11 +240,37 @@ def write_report(report, out_dir, force: bool = False) -> Path:
     return out_dir
 
 
+def ncf_line(m: dict) -> str:
+    """The H∞ loop-shaping claim and its check, or ``""`` for other designs.
+
+    Parameters
+    ----------
+    m : dict
+        Figures of merit (``DesignReport.figures_of_merit``); the loop-shaping route's
+        ``solver`` holds ``ncf_gamma`` (claimed), ``gamma_min`` and ``ncf_margin`` (b, recomputed
+        from the closed loop).
+
+    References
+    ----------
+    McFarlane, D. and Glover, K. (1992), IEEE Trans. Autom. Control 37(6), 759–769.
+    """
+    sol = m.get("solver") or {}
+    if sol.get("ncf_margin") is None:
+        return ""
+    b = sol["ncf_margin"]
+    return (f"loop shaping (normalised coprime factors): γ claimed {_fmt(sol.get('ncf_gamma'), 4)}"
+            f" (γ_min {_fmt(sol.get('gamma_min'), 4)}), achieved 1/b {_fmt(1.0 / b, 4)} "
+            f"(stability margin b = {_fmt(b, 3)}); the weighted plant's norm above is not "
+            f"what this design minimises")
+
+
 def summary_markdown(m: dict, pngs: list[str]) -> str:
     lines = [f"# Design report: {m['name']}", "",
              f"Method **{m['method']}**; γ claimed {_fmt(m.get('gamma_claimed'), 4)}, "
              f"closed-loop norm "
              f"achieved {_fmt(m.get('norm'), 4)} ({m.get('norm_type', '')}).", ""]
+    if ncf_line(m):
+        lines += [ncf_line(m) + ".", ""]
     mg = m.get("margins") or {}
     if mg:
         lines += ["## Stability margins", "", "| margin | value |", "|---|---:|"]
