@@ -269,8 +269,9 @@ def summary_markdown(m: dict, pngs: list[str]) -> str:
              f"Method **{m['method']}**; γ claimed {_fmt(m.get('gamma_claimed'), 4)}, "
              f"closed-loop norm "
              f"achieved {_fmt(m.get('norm'), 4)} ({m.get('norm_type', '')}).", ""]
-    if ncf_line(m):
-        lines += [ncf_line(m) + ".", ""]
+    ncf = ncf_line(m)
+    if ncf:
+        lines += [ncf + ".", ""]
     mg = m.get("margins") or {}
     if mg:
         lines += ["## Stability margins", "", "| margin | value |", "|---|---:|"]
