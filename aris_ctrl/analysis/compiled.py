@@ -12,10 +12,18 @@ from dataclasses import replace
 
 import casadi as ca
 
-from ..mechanics.plant import ArisPlant
-from ..numerics.codegen import cflags, compile_enabled, compile_function, compiler
+from ..mechanics.plant import OUTPUT_NAMES, PARAMETER_INPUTS, ArisPlant
+from ..numerics.codegen import cflags, compile_enabled, compile_function, compile_library, compiler
 
-__all__ = ["guarded_rhs", "compiled_plant"]
+__all__ = ["guarded_rhs", "compiled_plant", "plant_library", "LAYOUTS"]
+
+#: How :func:`compiled_plant` compiles: ``"library"`` (the default) one shared library in
+#: which the right-hand side's C appears once (:func:`plant_library`); ``"separate"`` one
+#: library per Function, each with its own copy (the earlier layout, kept for comparison).
+LAYOUTS = ("library", "separate")
+
+#: The outputs that depend on the state alone (:func:`plant_library`'s kinematics part).
+_KINEMATIC_OUTPUTS = ("q", "reach", "transmission", "length", "closure", "position_S", "gap")
 
 
 def _plant_cache(plant: ArisPlant) -> dict:
@@ -63,8 +71,53 @@ def guarded_rhs(plant: ArisPlant, cache_dir=None, *, compile: bool = True,
     return cache[key]
 
 
+def plant_library(plant: ArisPlant) -> list:
+    """The Functions of the plant's one shared library (MX wrappers around two SX parts).
+
+    * ``aris_core_<n>`` (SX, internal): ``(x, w, p, tau_floor) → (ẋ guarded, energy,
+      kinetic, accel)`` — the right-hand side with the guard of :func:`guarded_rhs` and the
+      outputs that need the dynamics (the kinetic energy ½ νᵀ M ν reuses its mass matrix);
+    * ``aris_kinematics_<n>`` (SX, internal): the outputs of the state alone (inverse and
+      forward kinematics, gaps);
+    * ``aris_rhs``, ``aris_sim_rhs_<n>`` (the guarded one) and ``aris_outputs``: the plant's
+      signatures, calling those two — CasADi generates a called function once per library,
+      so the right-hand side's C appears once instead of in three libraries;
+    * ``aris_inverse`` (SX): the plant's own.
+
+    The right-hand side is the plant's expression graph evaluated as it is (common
+    subexpressions merged): results equal the plant's Functions' to round-off (bitwise for
+    ``rhs`` on this machine).
+    """
+    n = plant.n_act
+    x, w = ca.SX.sym("x", 12), ca.SX.sym("w", n + 12)
+    p, floor = ca.SX.sym("p", plant.n_parameters), ca.SX.sym("tau_floor")
+    par = plant.split_parameters(p)
+    o = dict(zip(OUTPUT_NAMES, plant.outputs(x, w, *par), strict=True))
+    tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+    xdot = ca.if_else(tau > floor, plant.rhs(x, w, *par), ca.SX.zeros(12))
+    core = ca.Function(f"aris_core_{n}", [x, w, p, floor],
+                       [xdot, o["energy"], o["kinetic"], o["accel"]], {"cse": True})
+    kinematics = ca.Function(f"aris_kinematics_{n}", [x], [o[k] for k in _KINEMATIC_OUTPUTS],
+                             {"cse": True})
+    xm, wm = ca.MX.sym("x", 12), ca.MX.sym("w", n + 12)
+    pm, fm = ca.MX.sym("p", plant.n_parameters), ca.MX.sym("tau_floor")
+    args = [ca.MX.sym(nm, plant.rhs.sparsity_in(2 + i))
+            for i, nm in enumerate(PARAMETER_INPUTS)]
+    packed = ca.vertcat(*args)
+    xdot_m, energy, kinetic, accel = core(xm, wm, packed, -1.0)  # floor −1: never frozen
+    rhs = ca.Function("aris_rhs", [xm, wm, *args], [xdot_m], ["x", "w", *PARAMETER_INPUTS],
+                      ["xdot"])
+    guarded = ca.Function(f"aris_sim_rhs_{n}", [xm, wm, pm, fm], [core(xm, wm, pm, fm)[0]],
+                          ["x", "w", "p", "tau_floor"], ["xdot"])
+    d = dict(zip(_KINEMATIC_OUTPUTS, kinematics(xm), strict=True))
+    d.update(energy=energy, kinetic=kinetic, accel=accel, udot=xdot_m[6:12])
+    outputs = ca.Function("aris_outputs", [xm, wm, *args], [d[k] for k in OUTPUT_NAMES],
+                          ["x", "w", *PARAMETER_INPUTS], list(OUTPUT_NAMES))
+    return [rhs, guarded, outputs, plant.inverse]
+
+
 def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
-                   functions=("rhs", "inverse", "outputs")):
+                   functions=("rhs", "inverse", "outputs"), layout: str = "library"):
     """A copy of ``plant`` whose ``rhs``, ``inverse`` and ``outputs`` are compiled: a drop-in
     for :func:`aris_ctrl.analysis.simulate.simulate`, the closed-loop validation and anything else
     that calls them (inside CasADi graphs or from Python).
@@ -76,6 +129,11 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
     own default physical parameters (the same Functions and ``info``).  Without a C compiler the
     plant itself is returned (with a :class:`~aris_ctrl.numerics.codegen.CompileWarning`).
 
+    ``layout`` (:data:`LAYOUTS`): ``"library"`` compiles the three (and the simulator's
+    guarded right-hand side, kept in the copy's ``info["guarded_rhs"]``) into the one
+    library of :func:`plant_library`; ``"separate"`` compiles each of ``functions`` into its
+    own library, as before.
+
     Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
     for CVODES' Adams/functional iteration (which evaluates none) and for a Newton
     iteration's Jacobian, not for an exact linearization (use
@@ -86,11 +144,22 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
         return plant
     if not compile_enabled():
         return plant  # compiled code switched off on purpose: no warning
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     cache = _plant_cache(plant)
-    key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions))
+    key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions), layout)
     if key in cache:
         return _with_physical_of(cache[key], plant)
-    new = {}
+    new, extra = {}, {}
+    if layout == "library" and set(functions) == {"rhs", "inverse", "outputs"}:
+        lib = compile_library(plant_library(plant), f"aris_plant_{plant.n_act}", cache_dir,
+                              flags=flags)
+        if lib is None:
+            return plant  # no compiler, or the build failed (warned): the interpreted plant
+        new = {"rhs": lib["aris_rhs"], "inverse": lib["aris_inverse"],
+               "outputs": lib["aris_outputs"]}
+        extra["guarded_rhs"] = lib[f"aris_sim_rhs_{plant.n_act}"]
+        functions = ()
     for name in functions:
         f = getattr(plant, name)
         fc = compile_function(f, cache_dir, jacobian=False, flags=flags)
@@ -101,6 +170,7 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
         new[name] = fc
     info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
     info["compiled"] = tuple(new)
+    info.update(extra)
     copy = replace(plant, **new, info=info, physical=None)
     cache[key] = copy
     return _with_physical_of(copy, plant)

@@ -34,8 +34,8 @@ from scipy.optimize import brentq
 from ..conventions import DIST_POINT, DISTURBANCE_NAMES, STATE_NAMES, TRANSMISSION_LIMIT
 from ..errors import ArisError, FullExtensionError
 from ..files import atomic_path
-from ..mechanics.plant import ArisPlant, TruthModel
-from .compiled import compiled_plant
+from ..mechanics.plant import PARAMETER_INPUTS, ArisPlant, TruthModel
+from .compiled import compiled_plant, guarded_rhs
 
 __all__ = ["Signal", "SimulationResult", "FullExtensionEvent", "simulate", "simulate_truth",
            "initial_state"]
@@ -250,12 +250,17 @@ def _make_integrator(rhs_of, n_p, n_out, key_cache, key, opts):
     return F
 
 
+def _signal_key(inputs) -> tuple:
+    """A hashable key of the inputs (integrators are cached per inputs)."""
+    return tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
+                        for k, v in (inputs or {}).items()))
+
+
 def _integrator_factory(plant: ArisPlant, names, inputs, n_p: int, transmission_limit: float,
                         opts: dict):
     """``integ(n_out)``: the (cached) integrator of the guarded ODE for these inputs — ẋ is
     frozen past half the transmission limit, so no step goes through a singular pose."""
-    sig_spec = tuple(sorted((k, v.terms if isinstance(v, Signal) else float(v))
-                            for k, v in (inputs or {}).items()))
+    sig_spec = _signal_key(inputs)
     _inputs_expr(names, inputs, ca.SX.sym("t"))  # validate names early
 
     def rhs_of(x, t, P):
@@ -292,10 +297,27 @@ def _chunk_end(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
     return j
 
 
+def _chunk_end_vectorized(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
+    """:func:`_chunk_end` with the uniform-spacing scan vectorized (the same index)."""
+    N = len(t_grid)
+    j = min(N - 1, i + chunk)
+    dt0 = t_grid[i + 1] - t_grid[i]
+    steps = np.diff(t_grid[i + 1:j + 1])  # steps[m]: the step after index i + 1 + m
+    uneven = np.flatnonzero(np.abs(steps - dt0) > 1e-9 * max(1.0, dt0))
+    j = i + 1 + (int(uneven[0]) if len(uneven) else len(steps))
+    inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
+    if inside:
+        j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
+        if t_grid[j] > min(inside) and j > i + 1:
+            j -= 1
+    return j
+
+
 def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
              stiffness=None, damping=None, dist_point=None, dist_frame="flotor",
              transmission_limit: float = TRANSMISSION_LIMIT, on_full_extension: str = "stop",
-             chunk: int = 2000, integrator_options: dict | None = None) -> SimulationResult:
+             chunk: int = 2000, integrator_options: dict | None = None,
+             engine: str = "fused") -> SimulationResult:
     """Simulate the nonlinear ARIS model.
 
     Parameters
@@ -319,6 +341,14 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
         Full-extension threshold on each linkage's transmission ``cos Q2 cos Q3``.
     on_full_extension : {"stop", "raise"}
         Stop and return the result up to the event, or raise :class:`FullExtensionError`.
+    engine : {"fused", "python"}
+        How the work around the integrator is done (:data:`ENGINES`): ``"fused"`` (the
+        default) in a few CasADi calls per run — each chunk's integration and transmission
+        check in one call, the event's root finding one call per iteration, the outputs in
+        blocks of one call each, arguments and results passed through
+        ``casadi.Function.buffer`` without conversion; ``"python"`` the earlier
+        implementation (an integrator call, then the checks and outputs assembled in
+        Python), kept for comparison.  The same answers (to round-off).
 
     Returns
     -------
@@ -331,8 +361,10 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
     plant = compiled_plant(plant)  # C when a compiler exists (ARIS_CTRL_COMPILE=0: never)
     names = plant.input_names
     p_num = plant.parameters(stiffness, damping, dist_point, dist_frame)
-    integ = _integrator_factory(plant, names, inputs, len(p_num), transmission_limit,
-                                integrator_options or {})
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    run = (_FusedRun if engine == "fused" else _PythonRun)(
+        plant, names, inputs, p_num, transmission_limit, integrator_options or {})
     xs = [x0]
     event = None
     breaks = set()
@@ -346,17 +378,15 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
         raise FullExtensionError(f"initial state is at full extension of actuator "
                                  f"{int(np.argmin(np.abs(tau0))) + 1}")
     while i < N - 1:
-        j = _chunk_end(t_grid, i, chunk, breaks)
+        j = run.chunk_end(t_grid, i, chunk, breaks)
         n = j - i
         try:
-            out = integ(n)(x0=xs[-1], p=np.r_[t_grid[i], t_grid[j] - t_grid[i], p_num])
-            X = np.array(out["xf"]).T
+            X, tau_min = run.chunk(xs[-1], t_grid[i], t_grid[j], n)
             ok = np.all(np.isfinite(X))
         except RuntimeError:
             X, ok = None, False
         if ok:
-            taus = np.array(plant.inverse.map(n)(X.T)[2]).T
-            bad = np.flatnonzero(np.any(np.abs(taus) < transmission_limit, axis=1))
+            bad = np.flatnonzero(tau_min < transmission_limit)
             if len(bad) == 0:
                 xs.extend(X)
                 i = j
@@ -368,43 +398,39 @@ def simulate(plant: ArisPlant, t_grid, inputs: dict | None = None, x0=None, *,
             chunk = max(1, n // 2)
             continue
         # the event (or an integrator failure) lies in (t_grid[i], t_grid[i+1]]
-        event = _locate_event(plant, integ, p_num, xs[-1], t_grid[i], t_grid[i + 1],
+        event = _locate_event(plant, run, xs[-1], t_grid[i], t_grid[i + 1],
                               transmission_limit)
         if event is None:  # the single step succeeds with margin: carry on
-            xs.append(_advance(integ, p_num, xs[-1], t_grid[i], t_grid[i + 1]))
+            xs.append(run.advance(xs[-1], t_grid[i], t_grid[i + 1])[0])
             i += 1
             continue
         break
 
     X = np.array(xs)
     t_out = t_grid[:len(X)]
-    res = _collect(plant, t_out, X, names, inputs, p_num)
+    res = run.collect(t_out, X)
     res.event = event
     if event is not None and on_full_extension == "raise":
         raise FullExtensionError(str(event))
     return res
 
 
-def _advance(integ, p_num, x, t0, t1) -> np.ndarray:
-    """The state at ``t1`` from ``x`` at ``t0`` (one single-interval integrator call)."""
-    return np.array(integ(1)(x0=x, p=np.r_[t0, t1 - t0, p_num])["xf"]).ravel()
+def _margin(x, tau_min: float, limit: float) -> float:
+    """``min |τ| − limit`` at ``x``; −1 when ``x`` is not finite (an integrator failure)."""
+    if not np.all(np.isfinite(x)):
+        return -1.0
+    return float(tau_min) - limit
 
 
-def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
-                  n_sub: int = 32) -> FullExtensionEvent | None:
+def _locate_event(plant, run, xa, ta, tb, limit, n_sub: int = 32) -> FullExtensionEvent | None:
     """First time in (ta, tb] where min |τ| reaches ``limit`` or the integrator fails;
     None when neither happens on the interval.  A dense sub-grid brackets the crossing in
-    one integrator call; Brent's method then refines it on one sub-interval."""
-
-    def margin(x):
-        if not np.all(np.isfinite(x)):
-            return -1.0
-        return float(np.min(np.abs(np.array(plant.inverse(x)[2]))) - limit)
-
+    one integrator call; Brent's method then refines it on one sub-interval (``run``: the
+    engine's calls, :class:`_PythonRun` or :class:`_FusedRun`)."""
     ts = np.linspace(ta, tb, n_sub + 1)
     try:
-        X = np.array(integ(n_sub)(x0=xa, p=np.r_[ta, tb - ta, p_num])["xf"]).T
-        margins = [margin(xk) for xk in X]
+        X, tau_min = run.sub(xa, ta, tb, n_sub)
+        margins = [_margin(xk, tk, limit) for xk, tk in zip(X, tau_min, strict=True)]
     except RuntimeError:
         margins = [-1.0] * n_sub
     bad = [k for k, m in enumerate(margins) if m <= 0]
@@ -416,20 +442,206 @@ def _locate_event(plant, integ, p_num, xa, ta, tb, limit,
 
     def g(t):
         if t <= t_lo:
-            return margin(x_lo)
+            return _margin(x_lo, run.tau_min(x_lo), limit)
         try:
-            return margin(_advance(integ, p_num, x_lo, t_lo, t))
+            return _margin(*run.advance(x_lo, t_lo, t), limit)
         except RuntimeError:
             return -1.0
 
     te = brentq(g, t_lo, t_hi, xtol=1e-10 * max(1.0, abs(t_hi)), rtol=1e-12)
-    xe = _advance(integ, p_num, x_lo, t_lo, te) if te > t_lo else np.asarray(x_lo)
+    xe = run.advance(x_lo, t_lo, te)[0] if te > t_lo else np.asarray(x_lo)
     _, reach, tau, length = (np.array(v).ravel() for v in plant.inverse(xe))
     k = int(np.argmin(np.abs(tau)))
     return FullExtensionEvent(actuator=k + 1, time=float(te), state=xe,
                               transmission=float(tau[k]), length=float(length[k]),
                               displacement=float(np.linalg.norm(xe[0:3])),
                               extended=bool(reach[k] > 0))  # reach → +1 extended, −1 folded
+
+
+# --------------------------------------------------------------------------- engines
+#: The simulator's engines (:func:`simulate`'s ``engine``): ``"fused"`` — a few CasADi calls
+#: per run through ``Function.buffer``; ``"python"`` — the earlier implementation, for
+#: comparison.
+ENGINES = ("fused", "python")
+
+
+class _PythonRun:
+    """The earlier engine: integrator calls with NumPy ↔ DM conversion; the transmission
+    checks, the event's margins and the outputs assembled in Python."""
+
+    def __init__(self, plant, names, inputs, p_num, limit, opts):
+        self.plant, self.names, self.inputs, self.p_num = plant, names, inputs, p_num
+        self.integ = _integrator_factory(plant, names, inputs, len(p_num), limit, opts)
+
+    chunk_end = staticmethod(_chunk_end)
+
+    def chunk(self, x, ta, tb, n):
+        """States at the ``n`` uniformly spaced times of (ta, tb] (rows) and the smallest
+        |transmission| at each."""
+        X = self._states(x, ta, tb, n)
+        if not np.all(np.isfinite(X)):
+            return X, np.full(n, np.nan)
+        taus = np.array(self.plant.inverse.map(n)(X.T)[2]).T
+        return X, np.min(np.abs(taus), axis=1)
+
+    def sub(self, x, ta, tb, n):
+        """:meth:`chunk` on the event's sub-grid: one inverse-kinematics call per state."""
+        X = self._states(x, ta, tb, n)
+        return X, np.array([self.tau_min(xk) if np.all(np.isfinite(xk)) else np.nan
+                            for xk in X])
+
+    def _states(self, x, ta, tb, n):
+        return np.array(self.integ(n)(x0=x, p=np.r_[ta, tb - ta, self.p_num])["xf"]).T
+
+    def tau_min(self, x) -> float:
+        return float(np.min(np.abs(np.array(self.plant.inverse(x)[2]))))
+
+    def advance(self, x, t0, t1):
+        """The state at ``t1`` from ``x`` at ``t0`` and its smallest |transmission|."""
+        x1 = np.array(self.integ(1)(x0=x, p=np.r_[t0, t1 - t0, self.p_num])["xf"]).ravel()
+        return x1, (self.tau_min(x1) if np.all(np.isfinite(x1)) else np.nan)
+
+    def collect(self, t, X) -> SimulationResult:
+        return _collect(self.plant, t, X, self.names, self.inputs, self.p_num)
+
+
+def _buffer_call(f: ca.Function, *args) -> list:
+    """``f(*args)`` through ``Function.buffer``: NumPy arrays in and out without conversion.
+    A matrix argument or result of shape (r, c) is the C-ordered array of shape (c, r)
+    (column-major storage): for the simulator's r × n series, one row per time."""
+    buf, trigger = f.buffer()
+    args = [np.ascontiguousarray(a, dtype=float) for a in args]  # kept alive for the call
+    outs = [np.empty((f.size2_out(k), f.size1_out(k))) for k in range(f.n_out())]
+    for k, a in enumerate(args):
+        buf.set_arg(k, memoryview(a))
+    for k, o in enumerate(outs):
+        buf.set_res(k, memoryview(o))
+    trigger()  # an integrator failure raises RuntimeError, as a plain call does
+    return outs
+
+
+def _guarded_rhs_of(plant: ArisPlant):
+    """The guarded right-hand side ``(x, w, p, tau_floor) → ẋ`` of ``plant``: the compiled
+    library's when ``compiled_plant`` built one, the SX function of
+    :func:`~aris_ctrl.analysis.compiled.guarded_rhs` for an interpreted plant, else the
+    plant's ``rhs`` and ``inverse`` composed."""
+    if plant.info.get("guarded_rhs") is not None:
+        return plant.info["guarded_rhs"]
+    if not plant.info.get("compiled"):
+        return guarded_rhs(plant, compile=False)
+    x, w = ca.MX.sym("x", 12), ca.MX.sym("w", plant.n_act + 12)
+    p, floor = ca.MX.sym("p", plant.n_parameters), ca.MX.sym("tau_floor")
+    tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+    xdot = ca.if_else(tau > floor, plant.rhs(x, w, *plant.split_parameters(p)), ca.MX.zeros(12))
+    return ca.Function("guarded_rhs", [x, w, p, floor], [xdot])
+
+
+def _tau_min_function(plant: ArisPlant) -> ca.Function:
+    """``x → min_i |τ_i|`` (SX when the plant's ``inverse`` is)."""
+    sym = ca.SX if plant.inverse.is_a("SXFunction") else ca.MX
+    x = sym.sym("x", 12)
+    return ca.Function("tau_min", [x], [ca.mmin(ca.fabs(plant.inverse(x)[2]))])
+
+
+#: Output blocks of :meth:`_FusedRun.collect`: the largest, and the smallest (a last block
+#: is padded to it).
+_BLOCK_MAX, _BLOCK_MIN = 512, 16
+
+
+def _blocks(n: int) -> list:
+    """Block sizes covering ``n`` outputs: ``_BLOCK_MAX`` while they fit, then the binary
+    digits of the rest down to ``_BLOCK_MIN`` (the last one padded)."""
+    sizes = [_BLOCK_MAX] * (n // _BLOCK_MAX)
+    rest = n % _BLOCK_MAX
+    b = _BLOCK_MAX // 2
+    while rest > 0:
+        if rest >= b or b == _BLOCK_MIN:
+            sizes.append(b)
+            rest -= b
+        b = max(_BLOCK_MIN, b // 2)
+    return sizes
+
+
+class _FusedRun:
+    """The fused engine: per chunk one CasADi call integrates and returns every output
+    time's smallest |transmission|; the outputs of the accepted states in blocks of one
+    call each; the guarded right-hand side in one function call per evaluation.  Functions
+    are built once per plant, inputs and chunk size (kept in ``plant.info``)."""
+
+    def __init__(self, plant, names, inputs, p_num, limit, opts):
+        self.plant, self.names, self.inputs, self.p_num = plant, names, inputs, p_num
+        self.limit, self.opts = limit, opts
+        self.key = (_signal_key(inputs), limit, tuple(sorted(opts.items())))
+        self.cache = plant.info.setdefault("_fused", {})
+
+    chunk_end = staticmethod(_chunk_end_vectorized)
+
+    def _function(self, kind, n, build):
+        key = (kind, n, *self.key)
+        if key not in self.cache:
+            self.cache[key] = build(n)
+        return self.cache[key]
+
+    def _build_chunk(self, n):
+        plant, names, inputs = self.plant, self.names, self.inputs
+        if "guarded" not in self.cache:
+            self.cache["guarded"] = _guarded_rhs_of(plant)
+            self.cache["tau_min"] = _tau_min_function(plant)
+        g, floor = self.cache["guarded"], 0.5 * self.limit
+
+        def rhs_of(x, t, P):
+            return g(x, _inputs_expr(names, inputs, t)[0], P, floor)
+
+        F = _make_integrator(rhs_of, len(self.p_num), n, self.cache, ("ode", n, *self.key),
+                             self.opts)
+        x0, P = ca.MX.sym("x0", 12), ca.MX.sym("P", len(self.p_num) + 2)
+        X = F(x0=x0, p=P)["xf"]
+        return ca.Function(f"sim_chunk_{n}", [x0, P], [X, self.cache["tau_min"].map(n)(X)])
+
+    def chunk(self, x, ta, tb, n):
+        X, tau_min = _buffer_call(self._function("chunk", n, self._build_chunk), x,
+                                  np.r_[ta, tb - ta, self.p_num])
+        return X, tau_min.ravel()
+
+    sub = chunk
+
+    def tau_min(self, x) -> float:
+        return float(_buffer_call(self.cache["tau_min"], x)[0][0, 0])
+
+    def advance(self, x, t0, t1):
+        X, tau_min = self.chunk(x, t0, t1, 1)
+        return X[0], tau_min[0]
+
+    def _build_collect(self, n):
+        plant = self.plant
+        tsym = ca.SX.sym("t")
+        wfun = ca.Function("w", [tsym], [_inputs_expr(self.names, self.inputs, tsym)[0]])
+        X, t = ca.MX.sym("X", 12, n), ca.MX.sym("t", 1, n)
+        P = ca.MX.sym("p", len(self.p_num))
+        W = wfun.map(n)(t)
+        o = plant.outputs.map(n).call({"x": X, "w": W, **dict(zip(  # columns: repeated
+            PARAMETER_INPUTS, plant.split_parameters(P), strict=True))})
+        return ca.Function(f"sim_collect_{n}", [X, t, P],
+                           [ca.densify(v) for v in [W] + [o[k] for k in _COLLECTED]])
+
+    def collect(self, t, X) -> SimulationResult:
+        parts, start = [], 0
+        for size in _blocks(len(t)):
+            idx = np.minimum(np.arange(start, start + size), len(t) - 1)  # pad: the last
+            parts.append(_buffer_call(self._function("collect", size, self._build_collect),
+                                      X[idx], t[idx], self.p_num))
+            start += size
+        W, q, tau, length, closure, energy, kinetic, pos = (
+            np.concatenate(col)[:len(t)] for col in zip(*parts, strict=True))
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
+            raise ArisError("simulation produced non-finite values")
+        return SimulationResult(t=t, x=X, inputs=W, input_names=self.names, position_S=pos,
+                                q=q, transmission=tau, length=length, energy=energy.ravel(),
+                                kinetic=kinetic.ravel(), closure=closure.max(axis=1))
+
+
+#: The outputs :meth:`_FusedRun.collect` keeps (:data:`~aris_ctrl.mechanics.plant.OUTPUT_NAMES`).
+_COLLECTED = ("q", "transmission", "length", "closure", "energy", "kinetic", "position_S")
 
 
 def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:

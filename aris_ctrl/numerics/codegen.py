@@ -59,6 +59,7 @@ __all__ = [
     "cflags",
     "compile_enabled",
     "compile_function",
+    "compile_library",
     "compiler",
     "default_cache_dir",
     "library_path",
@@ -127,9 +128,12 @@ def _compiler_id(cc: str) -> str:
         return cc
 
 
-def _key(f: ca.Function, cc: str, flags, jacobian: bool) -> str:
+def _key(f, cc: str, flags, jacobian: bool) -> str:
+    """SHA-256 naming a library: the serialization of ``f`` (a Function, or a sequence of
+    them for one library), the CasADi version, the compiler and its flags."""
     h = hashlib.sha256()
-    h.update(f.serialize().encode())
+    for fi in ([f] if isinstance(f, ca.Function) else f):
+        h.update(fi.serialize().encode())
     parts = [ca.__version__, _compiler_id(cc), " ".join(flags), str(jacobian)]
     if any("native" in fl for fl in flags):  # code for this CPU only: key on the CPU too
         parts.append(_cpu_id())
@@ -206,17 +210,56 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=N
     """
     if not isinstance(f, ca.Function):
         raise TypeError(f"compile_function needs a casadi.Function, got {type(f).__name__}")
+    lib = _library([f], f.name(), cache_dir, flags, _want_jacobian(f, jacobian), verbose)
+    return f if lib is None else _load(f, lib, _want_jacobian(f, jacobian))
+
+
+def compile_library(functions, name: str, cache_dir=None, *, flags=None,
+                    verbose: bool = False) -> dict | None:
+    """Several Functions compiled into one shared library (one C file, one ``gcc``): a
+    function that the others call — an SX function inside MX wrappers — is generated once
+    and shared, where compiling each wrapper alone would copy it into every library.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        Distinct names; each is loaded from the library under its name.
+    name : str
+        The library's file name stem (the cache key is appended).
+    cache_dir, flags, verbose
+        As for :func:`compile_function`; derivatives are finite differences
+        (``jacobian=False``).
+
+    Returns
+    -------
+    dict or None
+        Name → compiled (external) Function; None (with a :class:`CompileWarning`) when
+        there is no C compiler or the build or a load fails.
+    """
+    functions = list(functions)
+    names = [f.name() for f in functions]
+    if len(set(names)) != len(names):
+        raise ValueError(f"compile_library needs distinct function names, got {names}")
+    lib = _library(functions, name, cache_dir, flags, False, verbose)
+    if lib is None:
+        return None
+    out = {f.name(): _load(f, lib, False) for f in functions}
+    return None if any(out[f.name()] is f for f in functions) else out
+
+
+def _library(functions, name: str, cache_dir, flags, jac: bool, verbose: bool) -> Path | None:
+    """The verified library of ``functions`` in the cache, built (under the entry's lock)
+    when absent; None with a :class:`CompileWarning` when there is no compiler or the build
+    fails."""
     cc = compiler()
     if cc is None:
         warnings.warn(f"no C compiler (or ARIS_CTRL_COMPILE=0): using the interpreted "
-                      f"{f.name()!r}", CompileWarning, stacklevel=2)
-        return f
+                      f"{name!r}", CompileWarning, stacklevel=3)
+        return None
     flags = cflags(flags)
-    jac = _want_jacobian(f, jacobian)
     cache = trusted_root(cache_dir) if cache_dir else trusted_root(
         default_cache_dir().parent, default_cache_dir().name)
-    name = f.name()
-    lib = cache / f"{_c_name(name)}_{_key(f, cc, flags, jac)[:20]}.so"
+    lib = cache / f"{_c_name(name)}_{_key(functions, cc, flags, jac)[:20]}.so"
     reason = _refusal(lib, cache)
     if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
         cache = refuse(reason, f"the compiled library {lib}") / "codegen"
@@ -225,17 +268,22 @@ def compile_function(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=N
         try:
             with entry_lock(lib.with_suffix(".lock")):
                 if not _verified(lib):  # not compiled meanwhile by another process
-                    _build(f, lib, cc, flags, jac, verbose)
+                    _build(functions, lib, cc, flags, jac, verbose)
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
             warnings.warn(f"compiling {name!r} failed ({exc}); using the interpreted "
-                          f"function", CompileWarning, stacklevel=2)
-            return f
-    opts = {} if jac else {"enable_fd": True}
+                          f"function", CompileWarning, stacklevel=3)
+            return None
+    return lib
+
+
+def _load(f: ca.Function, lib: Path, jac: bool) -> ca.Function:
+    """``f`` from ``lib`` (finite differences for derivatives unless ``jac``); ``f`` itself
+    with a warning when loading fails."""
     try:
-        return ca.external(name, str(lib), opts)
+        return ca.external(f.name(), str(lib), {} if jac else {"enable_fd": True})
     except RuntimeError as exc:
-        warnings.warn(f"loading {lib} failed ({exc}); using the interpreted {name!r}",
-                      CompileWarning, stacklevel=2)
+        warnings.warn(f"loading {lib} failed ({exc}); using the interpreted {f.name()!r}",
+                      CompileWarning, stacklevel=3)
         return f
 
 
@@ -257,17 +305,19 @@ def _verified(lib: Path) -> bool:
         return False
 
 
-def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
-    """Generate C for ``f`` (and its Jacobian) and compile it to ``lib`` (atomically)."""
+def _build(functions, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
+    """Generate C for ``functions`` (and their Jacobians) into one file and compile it to
+    ``lib`` (atomically)."""
     import time
 
     lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-") as tmp:
         src = f"{lib.stem}.c"
         cg = ca.CodeGenerator(src, {"with_header": False})
-        cg.add(f)
-        if jac:
-            cg.add(f.jacobian())
+        for f in functions:
+            cg.add(f)
+            if jac:
+                cg.add(f.jacobian())
         cg.generate(tmp + os.sep)
         out = Path(tmp) / lib.name
         cmd = [cc, *flags, str(Path(tmp) / src), "-o", str(out), "-lm"]
@@ -276,9 +326,10 @@ def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
         seconds = time.perf_counter() - t0
         if res.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)}: {res.stderr.strip()[:2000]}")
+        names = ", ".join(f.name() for f in functions)
         if verbose:
-            print(f"compiled {f.name()} in {seconds:.1f} s: {' '.join(cmd)}")
-        meta = {"function": f.name(), "instructions": _n_instructions(f),
+            print(f"compiled {names} in {seconds:.1f} s: {' '.join(cmd)}")
+        meta = {"function": names, "instructions": _n_instructions(functions),
                 "with_jacobian": jac, "c_bytes": (Path(tmp) / src).stat().st_size,
                 "compile_s": seconds, "command": cmd[:1] + list(flags),
                 "casadi": ca.__version__,
@@ -287,9 +338,11 @@ def _build(f, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
         write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
 
 
-def _n_instructions(f: ca.Function) -> int | None:
+def _n_instructions(functions) -> int | None:
+    """Instructions of the functions' algorithms (an MX wrapper counts its calls, not the
+    functions it calls)."""
     try:
-        return int(f.n_instructions())
+        return int(sum(f.n_instructions() for f in functions))
     except (RuntimeError, NotImplementedError):
         return None
 
