@@ -4,10 +4,12 @@ tiny main, reproduces numpy's x[k+1] = A x + B y, u = C x + D y over 100 steps t
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -129,6 +131,51 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
     for name in ("x", "q", "energy", "closure", "transmission"):
         va, vb = getattr(a, name), getattr(b, name)
         assert np.abs(va - vb).max() <= 1e-12 * max(1.0, np.abs(va).max()), name
+
+
+def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single_plant,
+                                                                           cache_dir):
+    """``layout="library"`` (the default): rhs, the simulator's guarded rhs and outputs
+    from one library in which the right-hand side's C appears once; every result equals the
+    interpreted plant's and the one-library-per-Function layout's (``"separate"``, the
+    earlier one), and the library's C is smaller than the separate libraries' together."""
+    lib = compiled.compiled_plant(single_plant, cache_dir)
+    sep = compiled.compiled_plant(single_plant, cache_dir, layout="separate")
+    assert lib is not sep and lib.info["guarded_rhs"].class_name() == "External"
+    assert "guarded_rhs" not in sep.info
+    n = 40
+    X, W = _random_states(n), RNG.normal(size=(single_plant.n_act + 12, n))
+    P = _params(single_plant)
+    args = [X, W, *(np.tile(np.asarray(a, float).reshape(-1, 1), (1, n))
+                    for a in single_plant.split_parameters(P))]
+    for name in ("rhs", "outputs", "inverse"):
+        ref = getattr(single_plant, name).map(n)(*(args if name != "inverse" else args[:1]))
+        ref = ref if isinstance(ref, (list, tuple)) else [ref]
+        for plant in (lib, sep):
+            got = getattr(plant, name).map(n)(*(args if name != "inverse" else args[:1]))
+            got = got if isinstance(got, (list, tuple)) else [got]
+            for a, b in zip(ref, got, strict=True):
+                a, b = np.array(a), np.array(b)
+                assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max()), name
+    g = compiled.guarded_rhs(single_plant, compile=False)
+    for floor in (0.025, 2.0):  # open, and frozen (ẋ = 0) at every state
+        a = np.array(g.map(n)(X, W, np.tile(P[:, None], (1, n)), floor))
+        b = np.array(lib.info["guarded_rhs"].map(n)(X, W, np.tile(P[:, None], (1, n)), floor))
+        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max())
+        assert floor < 1 or np.all(b == 0)
+    libs = sorted(Path(cache_dir).glob("aris_plant_1_*.json"))
+    assert len(libs) == 1
+    c_lib = json.loads(libs[0].read_text())["c_bytes"]
+    c_sep = sum(codegen.build_info(getattr(single_plant, nm), cache_dir, jacobian=False)
+                ["c_bytes"] for nm in ("rhs", "inverse", "outputs"))
+    assert c_lib < 0.75 * c_sep
+
+
+def test_compile_library_refuses_duplicate_names(cache_dir):
+    x = ca.SX.sym("x")
+    f = ca.Function("same", [x], [x])
+    with pytest.raises(ValueError, match="distinct"):
+        codegen.compile_library([f, f], "dup", cache_dir)
 
 
 def test_compiled_plant_keeps_the_physical_parameters(single_plant, cache_dir):

@@ -15,7 +15,7 @@ import casadi as ca
 from ..mechanics.plant import OUTPUT_NAMES, PARAMETER_INPUTS, ArisPlant
 from ..numerics.codegen import cflags, compile_enabled, compile_function, compile_library, compiler
 
-__all__ = ["guarded_rhs", "compiled_plant", "plant_library", "LAYOUTS"]
+__all__ = ["guarded_rhs", "compiled_plant", "plant_library", "library_parts", "LAYOUTS"]
 
 #: How :func:`compiled_plant` compiles: ``"library"`` (the default) one shared library in
 #: which the right-hand side's C appears once (:func:`plant_library`); ``"separate"`` one
@@ -71,6 +71,26 @@ def guarded_rhs(plant: ArisPlant, cache_dir=None, *, compile: bool = True,
     return cache[key]
 
 
+def library_parts(plant: ArisPlant) -> tuple:
+    """The two SX functions :func:`plant_library`'s wrappers call: ``aris_core_<n>`` and
+    ``aris_kinematics_<n>`` (built once per plant, kept in ``plant.info``)."""
+    cache = _plant_cache(plant)
+    if "library_parts" not in cache:
+        n = plant.n_act
+        x, w = ca.SX.sym("x", 12), ca.SX.sym("w", n + 12)
+        p, floor = ca.SX.sym("p", plant.n_parameters), ca.SX.sym("tau_floor")
+        par = plant.split_parameters(p)
+        o = dict(zip(OUTPUT_NAMES, plant.outputs(x, w, *par), strict=True))
+        tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
+        xdot = ca.if_else(tau > floor, plant.rhs(x, w, *par), ca.SX.zeros(12))
+        core = ca.Function(f"aris_core_{n}", [x, w, p, floor],
+                           [xdot, o["energy"], o["kinetic"], o["accel"]], {"cse": True})
+        kinematics = ca.Function(f"aris_kinematics_{n}", [x],
+                                 [o[k] for k in _KINEMATIC_OUTPUTS], {"cse": True})
+        cache["library_parts"] = (core, kinematics)
+    return cache["library_parts"]
+
+
 def plant_library(plant: ArisPlant) -> list:
     """The Functions of the plant's one shared library (MX wrappers around two SX parts).
 
@@ -89,16 +109,7 @@ def plant_library(plant: ArisPlant) -> list:
     ``rhs`` on this machine).
     """
     n = plant.n_act
-    x, w = ca.SX.sym("x", 12), ca.SX.sym("w", n + 12)
-    p, floor = ca.SX.sym("p", plant.n_parameters), ca.SX.sym("tau_floor")
-    par = plant.split_parameters(p)
-    o = dict(zip(OUTPUT_NAMES, plant.outputs(x, w, *par), strict=True))
-    tau = ca.mmin(ca.fabs(plant.inverse(x)[2]))
-    xdot = ca.if_else(tau > floor, plant.rhs(x, w, *par), ca.SX.zeros(12))
-    core = ca.Function(f"aris_core_{n}", [x, w, p, floor],
-                       [xdot, o["energy"], o["kinetic"], o["accel"]], {"cse": True})
-    kinematics = ca.Function(f"aris_kinematics_{n}", [x], [o[k] for k in _KINEMATIC_OUTPUTS],
-                             {"cse": True})
+    core, kinematics = library_parts(plant)
     xm, wm = ca.MX.sym("x", 12), ca.MX.sym("w", n + 12)
     pm, fm = ca.MX.sym("p", plant.n_parameters), ca.MX.sym("tau_floor")
     args = [ca.MX.sym(nm, plant.rhs.sparsity_in(2 + i))
