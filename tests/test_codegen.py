@@ -166,9 +166,13 @@ def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single
     libs = sorted(Path(cache_dir).glob("aris_plant_1_*.json"))
     assert len(libs) == 1
     c_lib = json.loads(libs[0].read_text())["c_bytes"]
-    c_sep = sum(codegen.build_info(getattr(single_plant, nm), cache_dir, jacobian=False)
-                ["c_bytes"] for nm in ("rhs", "inverse", "outputs"))
-    assert c_lib < 0.75 * c_sep
+    compiled.guarded_rhs(single_plant, cache_dir)  # what the separate layout compiles too
+    c_sep = {f.name(): codegen.build_info(f, cache_dir, jacobian=False)["c_bytes"]
+             for f in (single_plant.rhs, single_plant.inverse, single_plant.outputs, g)}
+    print(f"C: one library {c_lib} B, separate {c_sep}")
+    # the separate libraries hold the right-hand side three times (rhs, guarded, outputs),
+    # the one library once (plus the simulator's outputs, about half an rhs here)
+    assert c_lib < sum(c_sep.values()) - c_sep[single_plant.rhs.name()]
 
 
 def test_compile_library_refuses_duplicate_names(cache_dir):

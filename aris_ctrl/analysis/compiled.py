@@ -15,7 +15,8 @@ import casadi as ca
 from ..mechanics.plant import OUTPUT_NAMES, PARAMETER_INPUTS, ArisPlant
 from ..numerics.codegen import cflags, compile_enabled, compile_function, compile_library, compiler
 
-__all__ = ["guarded_rhs", "compiled_plant", "plant_library", "library_parts", "LAYOUTS"]
+__all__ = ["guarded_rhs", "compiled_plant", "plant_library", "library_parts", "sim_outputs",
+           "LAYOUTS", "SIM_OUTPUTS"]
 
 #: How :func:`compiled_plant` compiles: ``"library"`` (the default) one shared library in
 #: which the right-hand side's C appears once (:func:`plant_library`); ``"separate"`` one
@@ -91,6 +92,28 @@ def library_parts(plant: ArisPlant) -> tuple:
     return cache["library_parts"]
 
 
+#: The outputs the simulator keeps (:func:`sim_outputs`), in order.
+SIM_OUTPUTS = ("q", "transmission", "length", "closure", "energy", "kinetic", "position_S")
+
+
+def sim_outputs(plant: ArisPlant) -> ca.Function:
+    """``aris_sim_outputs_<n>``: ``(x, w, p) → SIM_OUTPUTS`` (SX, ``p`` packed as for
+    :func:`guarded_rhs`): the outputs the simulator records, without the accelerations —
+    about half the instructions of ``outputs`` (the energy needs the mass matrix, not the
+    solve); the same expressions (built once per plant, kept in ``plant.info``)."""
+    cache = _plant_cache(plant)
+    if "sim_outputs" not in cache:
+        n = plant.n_act
+        x, w = ca.SX.sym("x", 12), ca.SX.sym("w", n + 12)
+        p = ca.SX.sym("p", plant.n_parameters)
+        o = dict(zip(OUTPUT_NAMES, plant.outputs(x, w, *plant.split_parameters(p)),
+                     strict=True))
+        cache["sim_outputs"] = ca.Function(f"aris_sim_outputs_{n}", [x, w, p],
+                                           [o[k] for k in SIM_OUTPUTS], ["x", "w", "p"],
+                                           list(SIM_OUTPUTS), {"cse": True})
+    return cache["sim_outputs"]
+
+
 def plant_library(plant: ArisPlant) -> list:
     """The Functions of the plant's one shared library (MX wrappers around two SX parts).
 
@@ -102,7 +125,8 @@ def plant_library(plant: ArisPlant) -> list:
     * ``aris_rhs``, ``aris_sim_rhs_<n>`` (the guarded one) and ``aris_outputs``: the plant's
       signatures, calling those two — CasADi generates a called function once per library,
       so the right-hand side's C appears once instead of in three libraries;
-    * ``aris_inverse`` (SX): the plant's own.
+    * ``aris_inverse`` (SX): the plant's own;
+    * ``aris_sim_outputs_<n>`` (SX): :func:`sim_outputs`, what the simulator records.
 
     The right-hand side is the plant's expression graph evaluated as it is (common
     subexpressions merged): results equal the plant's Functions' to round-off (bitwise for
@@ -124,7 +148,7 @@ def plant_library(plant: ArisPlant) -> list:
     d.update(energy=energy, kinetic=kinetic, accel=accel, udot=xdot_m[6:12])
     outputs = ca.Function("aris_outputs", [xm, wm, *args], [d[k] for k in OUTPUT_NAMES],
                           ["x", "w", *PARAMETER_INPUTS], list(OUTPUT_NAMES))
-    return [rhs, guarded, outputs, plant.inverse]
+    return [rhs, guarded, outputs, plant.inverse, sim_outputs(plant)]
 
 
 def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
@@ -141,7 +165,8 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
     plant itself is returned (with a :class:`~aris_ctrl.numerics.codegen.CompileWarning`).
 
     ``layout`` (:data:`LAYOUTS`): ``"library"`` compiles the three (and the simulator's
-    guarded right-hand side, kept in the copy's ``info["guarded_rhs"]``) into the one
+    guarded right-hand side and :func:`sim_outputs`, kept in the copy's
+    ``info["guarded_rhs"]`` and ``info["sim_outputs"]``) into the one
     library of :func:`plant_library`; ``"separate"`` compiles each of ``functions`` into its
     own library, as before.
 
@@ -170,6 +195,7 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
         new = {"rhs": lib["aris_rhs"], "inverse": lib["aris_inverse"],
                "outputs": lib["aris_outputs"]}
         extra["guarded_rhs"] = lib[f"aris_sim_rhs_{plant.n_act}"]
+        extra["sim_outputs"] = lib[f"aris_sim_outputs_{plant.n_act}"]
         functions = ()
     for name in functions:
         f = getattr(plant, name)

@@ -35,7 +35,7 @@ from ..conventions import DIST_POINT, DISTURBANCE_NAMES, STATE_NAMES, TRANSMISSI
 from ..errors import ArisError, FullExtensionError
 from ..files import atomic_path
 from ..mechanics.plant import PARAMETER_INPUTS, ArisPlant, TruthModel
-from .compiled import compiled_plant, guarded_rhs
+from .compiled import SIM_OUTPUTS, compiled_plant, guarded_rhs, sim_outputs
 
 __all__ = ["Signal", "SimulationResult", "FullExtensionEvent", "simulate", "simulate_truth",
            "initial_state"]
@@ -536,6 +536,15 @@ def _guarded_rhs_of(plant: ArisPlant):
     return ca.Function("guarded_rhs", [x, w, p, floor], [xdot])
 
 
+def _sim_outputs_of(plant: ArisPlant):
+    """:func:`~aris_ctrl.analysis.compiled.sim_outputs` of ``plant`` (the compiled library's
+    or the SX function), or None for a plant compiled one Function per library (then the
+    plant's ``outputs``)."""
+    if plant.info.get("sim_outputs") is not None:
+        return plant.info["sim_outputs"]
+    return None if plant.info.get("compiled") else sim_outputs(plant)
+
+
 def _tau_min_function(plant: ArisPlant) -> ca.Function:
     """``x → min_i |τ_i|`` (SX when the plant's ``inverse`` is)."""
     sym = ca.SX if plant.inverse.is_a("SXFunction") else ca.MX
@@ -619,10 +628,14 @@ class _FusedRun:
         X, t = ca.MX.sym("X", 12, n), ca.MX.sym("t", 1, n)
         P = ca.MX.sym("p", len(self.p_num))
         W = wfun.map(n)(t)
-        o = plant.outputs.map(n).call({"x": X, "w": W, **dict(zip(  # columns: repeated
-            PARAMETER_INPUTS, plant.split_parameters(P), strict=True))})
+        f = _sim_outputs_of(plant)
+        if f is not None:  # columns of P repeated by the map
+            o = dict(zip(SIM_OUTPUTS, f.map(n)(X, W, P), strict=True))
+        else:
+            o = plant.outputs.map(n).call({"x": X, "w": W, **dict(zip(
+                PARAMETER_INPUTS, plant.split_parameters(P), strict=True))})
         return ca.Function(f"sim_collect_{n}", [X, t, P],
-                           [ca.densify(v) for v in [W] + [o[k] for k in _COLLECTED]])
+                           [ca.densify(v) for v in [W] + [o[k] for k in SIM_OUTPUTS]])
 
     def collect(self, t, X) -> SimulationResult:
         parts, start = [], 0
@@ -638,10 +651,6 @@ class _FusedRun:
         return SimulationResult(t=t, x=X, inputs=W, input_names=self.names, position_S=pos,
                                 q=q, transmission=tau, length=length, energy=energy.ravel(),
                                 kinetic=kinetic.ravel(), closure=closure.max(axis=1))
-
-
-#: The outputs :meth:`_FusedRun.collect` keeps (:data:`~aris_ctrl.mechanics.plant.OUTPUT_NAMES`).
-_COLLECTED = ("q", "transmission", "length", "closure", "energy", "kinetic", "position_S")
 
 
 def _collect(plant: ArisPlant, t, X, names, inputs, p_num) -> SimulationResult:
