@@ -18,6 +18,7 @@ import pytest
 from aris_ctrl.analysis import compiled
 from aris_ctrl.analysis.linearize import compiled_linearization, linearization_function
 from aris_ctrl.io.controller_c import export_controller_c
+from aris_ctrl.mechanics.plant import OUTPUT_NAMES
 from aris_ctrl.numerics import codegen
 
 
@@ -141,8 +142,8 @@ def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single
     earlier one), and the library's C is smaller than the separate libraries' together."""
     lib = compiled.compiled_plant(single_plant, cache_dir)
     sep = compiled.compiled_plant(single_plant, cache_dir, layout="separate")
-    assert lib is not sep and lib.info["guarded_rhs"].class_name() == "External"
-    assert "guarded_rhs" not in sep.info
+    assert lib is not sep and lib.info["_guarded_rhs"].class_name() == "External"
+    assert "_guarded_rhs" not in sep.info
     n = 40
     X, W = _random_states(n), RNG.normal(size=(single_plant.n_act + 12, n))
     P = _params(single_plant)
@@ -160,9 +161,18 @@ def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single
     g = compiled.guarded_rhs(single_plant, compile=False)
     for floor in (0.025, 2.0):  # open, and frozen (ẋ = 0) at every state
         a = np.array(g.map(n)(X, W, np.tile(P[:, None], (1, n)), floor))
-        b = np.array(lib.info["guarded_rhs"].map(n)(X, W, np.tile(P[:, None], (1, n)), floor))
+        b = np.array(lib.info["_guarded_rhs"].map(n)(X, W, np.tile(P[:, None], (1, n)), floor))
         assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(a).max())
         assert floor < 1 or np.all(b == 0)
+    ref = dict(zip(OUTPUT_NAMES, single_plant.outputs.map(n)(*args), strict=True))
+    Pn = np.tile(P[:, None], (1, n))
+    for f in (compiled.sim_outputs(single_plant), lib.info["_sim_outputs"]):
+        for name, v in zip(compiled.SIM_OUTPUTS, f.map(n)(X, W, Pn), strict=True):
+            a, b = np.array(ref[name]), np.array(v)
+            assert a.shape == b.shape and np.abs(a - b).max() <= 1e-12 * max(
+                1.0, np.abs(a).max()), name
+    assert (compiled.sim_outputs(single_plant).n_instructions()
+            < 0.8 * single_plant.outputs.n_instructions())
     libs = sorted(Path(cache_dir).glob("aris_plant_1_*.json"))
     assert len(libs) == 1
     c_lib = json.loads(libs[0].read_text())["c_bytes"]

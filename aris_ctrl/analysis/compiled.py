@@ -166,7 +166,7 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
 
     ``layout`` (:data:`LAYOUTS`): ``"library"`` compiles the three (and the simulator's
     guarded right-hand side and :func:`sim_outputs`, kept in the copy's
-    ``info["guarded_rhs"]`` and ``info["sim_outputs"]``) into the one
+    ``info["_guarded_rhs"]`` and ``info["_sim_outputs"]``) into the one
     library of :func:`plant_library`; ``"separate"`` compiles each of ``functions`` into its
     own library, as before.
 
@@ -194,8 +194,8 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
             return plant  # no compiler, or the build failed (warned): the interpreted plant
         new = {"rhs": lib["aris_rhs"], "inverse": lib["aris_inverse"],
                "outputs": lib["aris_outputs"]}
-        extra["guarded_rhs"] = lib[f"aris_sim_rhs_{plant.n_act}"]
-        extra["sim_outputs"] = lib[f"aris_sim_outputs_{plant.n_act}"]
+        extra["_guarded_rhs"] = lib[f"aris_sim_rhs_{plant.n_act}"]
+        extra["_sim_outputs"] = lib[f"aris_sim_outputs_{plant.n_act}"]
         functions = ()
     for name in functions:
         f = getattr(plant, name)

@@ -525,8 +525,8 @@ def _guarded_rhs_of(plant: ArisPlant):
     library's when ``compiled_plant`` built one, the SX function of
     :func:`~aris_ctrl.analysis.compiled.guarded_rhs` for an interpreted plant, else the
     plant's ``rhs`` and ``inverse`` composed."""
-    if plant.info.get("guarded_rhs") is not None:
-        return plant.info["guarded_rhs"]
+    if plant.info.get("_guarded_rhs") is not None:
+        return plant.info["_guarded_rhs"]
     if not plant.info.get("compiled"):
         return guarded_rhs(plant, compile=False)
     x, w = ca.MX.sym("x", 12), ca.MX.sym("w", plant.n_act + 12)
@@ -540,8 +540,8 @@ def _sim_outputs_of(plant: ArisPlant):
     """:func:`~aris_ctrl.analysis.compiled.sim_outputs` of ``plant`` (the compiled library's
     or the SX function), or None for a plant compiled one Function per library (then the
     plant's ``outputs``)."""
-    if plant.info.get("sim_outputs") is not None:
-        return plant.info["sim_outputs"]
+    if plant.info.get("_sim_outputs") is not None:
+        return plant.info["_sim_outputs"]
     return None if plant.info.get("compiled") else sim_outputs(plant)
 
 
