@@ -4,6 +4,12 @@
 function and compiles it; :func:`compiled_plant` is a drop-in copy of a plant with ``rhs``,
 ``inverse`` and ``outputs`` compiled.  Both build on :mod:`aris_ctrl.numerics.codegen`
 (compiled once per machine, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
+
+By default :func:`compiled_plant` compiles one library (:func:`plant_library`): ``rhs``, the
+guarded rhs and ``outputs`` are MX wrappers calling one SX core, so the right-hand side's C
+is generated and compiled once instead of once per Function (~0.38 MB of C and ~3 s of
+``gcc`` for the eight-linkage plant, against ~0.86 MB and ~7 s for the separate libraries;
+``benchmarks/bench_simulation.py``).  ``layout="separate"`` keeps the earlier layout.
 """
 
 from __future__ import annotations

@@ -19,6 +19,15 @@
   root finding on a single-interval integrator and the run stops with a
   :class:`FullExtensionEvent` naming the actuator, the time and the state.  An integrator
   failure near a singular configuration is located the same way; a run never returns NaN.
+* **No Python around the integrator** (``engine="fused"``, the default): each chunk is one
+  CasADi call that integrates the guarded ODE (one call of the guarded right-hand side per
+  evaluation) and returns every output time's smallest |transmission|; the first crossing
+  is found on that vector with NumPy; the event's sub-grid and each of Brent's iterations
+  are one call; the outputs are recorded in blocks of one call each (``sim_outputs``:
+  what the result keeps, not the accelerations).  Arguments and results go through
+  ``casadi.Function.buffer`` — converting NumPy ↔ DM element by element cost more than the
+  integration.  ``engine="python"`` is the earlier implementation, kept for comparison
+  (``benchmarks/bench_simulation.py``; the same answers, bit for bit on this machine).
 """
 
 from __future__ import annotations

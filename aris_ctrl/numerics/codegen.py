@@ -13,6 +13,10 @@
   folder.  Without a C
   compiler — or when compiling fails, or ``ARIS_CTRL_COMPILE=0`` — the interpreted function
   is returned with a warning: results are the same, only slower.
+* :func:`compile_library` compiles several Functions into one library (one C file, one
+  ``gcc``): a function the others call is generated once — e.g. an SX right-hand side
+  inside MX wrappers — where a library per wrapper would hold a copy each.  Same cache,
+  key (over every function's serialization), locking and checks.
 
 The plant's compiled copies are built on this in :mod:`aris_ctrl.analysis.compiled`
 (:func:`~aris_ctrl.analysis.compiled.guarded_rhs`,
