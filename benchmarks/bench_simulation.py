@@ -68,7 +68,7 @@ def _since(c0) -> dict:
 
 def compile_cold(plant, tmp: Path) -> dict:
     """Both layouts on empty caches (what a first simulation or closed-loop run compiles)."""
-    from aris_ctrl.analysis.compiled import compiled_plant, guarded_rhs, library_parts
+    from aris_ctrl.analysis.compiled import compiled_plant, guarded_rhs, library_parts, sim_outputs
     from aris_ctrl.numerics import codegen
 
     out = {}
@@ -85,7 +85,8 @@ def compile_cold(plant, tmp: Path) -> dict:
         libs[f.name()] = {"c_bytes": b.get("c_bytes"), "instructions": f.n_instructions()}
     out["old"]["libraries"] = libs
     meta = [json.loads(p.read_text()) for p in (tmp / "new").glob("aris_plant_*.json")]
-    parts = {f.name(): f.n_instructions() for f in (*library_parts(plant), plant.inverse)}
+    parts = {f.name(): f.n_instructions()
+             for f in (*library_parts(plant), plant.inverse, sim_outputs(plant))}
     out["new"]["libraries"] = {"aris_plant": {"c_bytes": meta[0]["c_bytes"] if meta else None,
                                               "instructions": sum(parts.values())},
                                "parts": parts}
