@@ -68,7 +68,13 @@ def _since(c0) -> dict:
 
 def compile_cold(plant, tmp: Path) -> dict:
     """Both layouts on empty caches (what a first simulation or closed-loop run compiles)."""
-    from aris_ctrl.analysis.compiled import compiled_plant, guarded_rhs, library_parts, sim_outputs
+    from aris_ctrl.analysis.compiled import (
+        compiled_plant,
+        guarded_rhs,
+        library_parts,
+        plant_library,
+        sim_outputs,
+    )
     from aris_ctrl.numerics import codegen
 
     out = {}
@@ -84,10 +90,14 @@ def compile_cold(plant, tmp: Path) -> dict:
         b = codegen.build_info(f, tmp / "old", jacobian=False) or {}
         libs[f.name()] = {"c_bytes": b.get("c_bytes"), "instructions": f.n_instructions()}
     out["old"]["libraries"] = libs
+    c0 = _clock()  # the same two libraries, one gcc after the other
+    for name, fs in plant_library(plant).items():
+        codegen.compile_library(fs, name, tmp / "serial")
+    out["new_serial"] = _since(c0)
     meta = [json.loads(p.read_text()) for p in (tmp / "new").glob("aris_plant_*.json")]
     parts = {f.name(): f.n_instructions()
              for f in (*library_parts(plant), plant.inverse, sim_outputs(plant))}
-    out["new"]["libraries"] = {"aris_plant": {"c_bytes": meta[0]["c_bytes"] if meta else None,
+    out["new"]["libraries"] = {"aris_plant": {"c_bytes": sum(m["c_bytes"] for m in meta),
                                               "instructions": sum(parts.values())},
                                "parts": parts}
     return out, old, new
@@ -230,6 +240,8 @@ def report(R: dict) -> str:
              f"{_ms(c['new']['wall_s'])} ({_ms(c['new']['cpu_s'])}) | "
              f"{c['old']['wall_s'] / c['new']['wall_s']:.1f}× "
              f"({c['old']['cpu_s'] / c['new']['cpu_s']:.1f}×) | ≤ 15 s |")
+    L.append(f"| … the new libraries compiled one after the other | | "
+             f"{_ms(c['new_serial']['wall_s'])} ({_ms(c['new_serial']['cpu_s'])}) | | |")
     old_c = sum(v["c_bytes"] or 0 for v in c["old"]["libraries"].values())
     new_c = c["new"]["libraries"]["aris_plant"]["c_bytes"] or 0
     old_i = sum(v["instructions"] for v in c["old"]["libraries"].values())
@@ -239,7 +251,7 @@ def report(R: dict) -> str:
     L += ["", "Libraries: old " + ", ".join(
         f"{k} {v['c_bytes'] / 1e3:.0f} kB / {v['instructions']} instr."
         for k, v in c["old"]["libraries"].items() if v["c_bytes"])
-          + "; new one library, " + ", ".join(
+          + "; new two libraries, " + ", ".join(
         f"{k} {v} instr." for k, v in c["new"]["libraries"]["parts"].items()), "",
           "Flags (new library, cold compile; CPU per evaluation, 1000-state batch):", "",
           "| flags | compile wall | compile CPU (gcc) | rhs | outputs |",

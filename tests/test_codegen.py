@@ -137,9 +137,10 @@ def test_compiled_plant_in_the_simulator(single_plant, cache_dir):
 def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single_plant,
                                                                            cache_dir):
     """``layout="library"`` (the default): rhs, the simulator's guarded rhs and outputs
-    from one library in which the right-hand side's C appears once; every result equals the
+    from one library in which the right-hand side's C appears once (the kinematic functions
+    in a second, compiled at the same time); every result equals the
     interpreted plant's and the one-library-per-Function layout's (``"separate"``, the
-    earlier one), and the library's C is smaller than the separate libraries' together."""
+    earlier one), and the libraries' C is smaller than the separate libraries' together."""
     lib = compiled.compiled_plant(single_plant, cache_dir)
     sep = compiled.compiled_plant(single_plant, cache_dir, layout="separate")
     assert lib is not sep and lib.info["_guarded_rhs"].class_name() == "External"
@@ -173,9 +174,9 @@ def test_one_library_holds_the_rhs_once_and_equals_the_separate_libraries(single
                 1.0, np.abs(a).max()), name
     assert (compiled.sim_outputs(single_plant).n_instructions()
             < 0.8 * single_plant.outputs.n_instructions())
-    libs = sorted(Path(cache_dir).glob("aris_plant_1_*.json"))
-    assert len(libs) == 1
-    c_lib = json.loads(libs[0].read_text())["c_bytes"]
+    libs = sorted(Path(cache_dir).glob("aris_plant_*.json"))
+    assert [p.name.split("_")[2] for p in libs] == ["1", "kin"]  # the plant's two libraries
+    c_lib = sum(json.loads(p.read_text())["c_bytes"] for p in libs)
     compiled.guarded_rhs(single_plant, cache_dir)  # what the separate layout compiles too
     c_sep = {f.name(): codegen.build_info(f, cache_dir, jacobian=False)["c_bytes"]
              for f in (single_plant.rhs, single_plant.inverse, single_plant.outputs, g)}
@@ -292,6 +293,43 @@ def test_build_failure_falls_back(monkeypatch, cache_dir, tmp_path):
     with pytest.warns(codegen.CompileWarning, match="failed"):
         g = codegen.compile_function(f, cache_dir)
     assert g is f
+
+
+def test_libraries_compiled_at_once(monkeypatch, tmp_path):
+    """``compile_libraries``: both gcc processes run at the same time (a compiler that
+    waits for the other's start file proves it), each library is recorded and loads; when
+    one build fails, nothing half-built is left and the interpreted functions stay."""
+    real = codegen.compiler()
+    sync = tmp_path / "sync"
+    sync.mkdir()
+    cc = tmp_path / "cc"
+    cc.write_text(f"""#!/bin/sh
+[ "$1" = "--version" ] && exec "{real}" "$@"
+touch "{sync}/$$"
+n=0
+while [ "$(ls "{sync}" | wc -l)" -lt 2 ] && [ $n -lt 300 ]; do sleep 0.1; n=$((n+1)); done
+[ $n -lt 300 ] || exit 3
+exec "{real}" "$@"
+""")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    x = ca.SX.sym("x")
+    a, b = ca.Function("lib_a", [x], [2 * x]), ca.Function("lib_b", [x], [ca.sin(x)])
+    out = codegen.compile_libraries({"first": [a], "second": [b]}, tmp_path / "cache")
+    assert out is not None and float(out["lib_a"](1.5)) == 3.0
+    assert float(out["lib_b"](0.5)) == pytest.approx(np.sin(0.5), abs=1e-15)
+    assert len(list((tmp_path / "cache").glob("*.so"))) == 2
+    assert len(list(sync.iterdir())) == 2  # two compilers, each saw the other start
+    bad = tmp_path / "bad"
+    bad.write_text("#!/bin/sh\nexit 1\n")
+    bad.chmod(0o755)
+    monkeypatch.setenv("CC", str(bad))
+    c = ca.Function("lib_c", [x], [3 * x])
+    with pytest.warns(codegen.CompileWarning, match="failed"):
+        assert codegen.compile_libraries({"third": [c], "fourth": [a]},
+                                         tmp_path / "cache2") is None
+    assert not list((tmp_path / "cache2").glob("*.so"))
+    assert not [q for q in (tmp_path / "cache2").iterdir() if q.name.startswith(".build")]
 
 
 # --------------------------------------------------------------------------- controller

@@ -5,11 +5,12 @@ function and compiles it; :func:`compiled_plant` is a drop-in copy of a plant wi
 ``inverse`` and ``outputs`` compiled.  Both build on :mod:`aris_ctrl.numerics.codegen`
 (compiled once per machine, cached; ``ARIS_CTRL_COMPILE=0`` keeps them interpreted).
 
-By default :func:`compiled_plant` compiles one library (:func:`plant_library`): ``rhs``, the
-guarded rhs and ``outputs`` are MX wrappers calling one SX core, so the right-hand side's C
-is generated and compiled once instead of once per Function (~0.38 MB of C and ~3 s of
-``gcc`` for the eight-linkage plant, against ~0.86 MB and ~7 s for the separate libraries;
-``benchmarks/bench_simulation.py``).  ``layout="separate"`` keeps the earlier layout.
+By default :func:`compiled_plant` compiles two libraries at once (:func:`plant_library`):
+``rhs``, the guarded rhs and ``outputs`` are MX wrappers calling one SX core, so the
+right-hand side's C is generated and compiled once instead of once per Function, and the
+kinematic functions go to a second library compiled by a second ``gcc`` at the same time
+(``benchmarks/bench_simulation.py`` measures it against the separate libraries).
+``layout="separate"`` keeps the earlier layout.
 """
 
 from __future__ import annotations
@@ -19,14 +20,21 @@ from dataclasses import replace
 import casadi as ca
 
 from ..mechanics.plant import OUTPUT_NAMES, PARAMETER_INPUTS, ArisPlant
-from ..numerics.codegen import cflags, compile_enabled, compile_function, compile_library, compiler
+from ..numerics.codegen import (
+    cflags,
+    compile_enabled,
+    compile_function,
+    compile_libraries,
+    compiler,
+)
 
 __all__ = ["guarded_rhs", "compiled_plant", "plant_library", "library_parts", "sim_outputs",
            "LAYOUTS", "SIM_OUTPUTS"]
 
-#: How :func:`compiled_plant` compiles: ``"library"`` (the default) one shared library in
-#: which the right-hand side's C appears once (:func:`plant_library`); ``"separate"`` one
-#: library per Function, each with its own copy (the earlier layout, kept for comparison).
+#: How :func:`compiled_plant` compiles: ``"library"`` (the default) the libraries of
+#: :func:`plant_library`, in which the right-hand side's C appears once, compiled at once;
+#: ``"separate"`` one library per Function, each with its own copy (the earlier layout, kept
+#: for comparison).
 LAYOUTS = ("library", "separate")
 
 #: The outputs that depend on the state alone (:func:`plant_library`'s kinematics part).
@@ -120,8 +128,11 @@ def sim_outputs(plant: ArisPlant) -> ca.Function:
     return cache["sim_outputs"]
 
 
-def plant_library(plant: ArisPlant) -> list:
-    """The Functions of the plant's one shared library (MX wrappers around two SX parts).
+def plant_library(plant: ArisPlant) -> dict:
+    """The plant's libraries, name → Functions: ``aris_plant_<n>`` (MX wrappers around two
+    SX parts) and ``aris_plant_kin_<n>`` (the kinematic functions), independent of each
+    other so that :func:`~aris_ctrl.numerics.codegen.compile_libraries` compiles them at
+    once.
 
     * ``aris_core_<n>`` (SX, internal): ``(x, w, p, tau_floor) → (ẋ guarded, energy,
       kinetic, accel)`` — the right-hand side with the guard of :func:`guarded_rhs` and the
@@ -131,8 +142,8 @@ def plant_library(plant: ArisPlant) -> list:
     * ``aris_rhs``, ``aris_sim_rhs_<n>`` (the guarded one) and ``aris_outputs``: the plant's
       signatures, calling those two — CasADi generates a called function once per library,
       so the right-hand side's C appears once instead of in three libraries;
-    * ``aris_inverse`` (SX): the plant's own;
-    * ``aris_sim_outputs_<n>`` (SX): :func:`sim_outputs`, what the simulator records.
+    * in the second library, ``aris_inverse`` (SX): the plant's own, and
+      ``aris_sim_outputs_<n>`` (SX): :func:`sim_outputs`, what the simulator records.
 
     The right-hand side is the plant's expression graph evaluated as it is (common
     subexpressions merged): results equal the plant's Functions' to round-off (bitwise for
@@ -154,7 +165,8 @@ def plant_library(plant: ArisPlant) -> list:
     d.update(energy=energy, kinetic=kinetic, accel=accel, udot=xdot_m[6:12])
     outputs = ca.Function("aris_outputs", [xm, wm, *args], [d[k] for k in OUTPUT_NAMES],
                           ["x", "w", *PARAMETER_INPUTS], list(OUTPUT_NAMES))
-    return [rhs, guarded, outputs, plant.inverse, sim_outputs(plant)]
+    return {f"aris_plant_{n}": [rhs, guarded, outputs],
+            f"aris_plant_kin_{n}": [plant.inverse, sim_outputs(plant)]}
 
 
 def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
@@ -172,9 +184,9 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
 
     ``layout`` (:data:`LAYOUTS`): ``"library"`` compiles the three (and the simulator's
     guarded right-hand side and :func:`sim_outputs`, kept in the copy's
-    ``info["_guarded_rhs"]`` and ``info["_sim_outputs"]``) into the one
-    library of :func:`plant_library`; ``"separate"`` compiles each of ``functions`` into its
-    own library, as before.
+    ``info["_guarded_rhs"]`` and ``info["_sim_outputs"]``) into the two libraries of
+    :func:`plant_library`; ``"separate"`` compiles each of ``functions`` into its own
+    library, one after the other, as before.
 
     Derivatives of the compiled functions are finite differences (``jacobian=False``): fine
     for CVODES' Adams/functional iteration (which evaluates none) and for a Newton
@@ -194,8 +206,7 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
         return _with_physical_of(cache[key], plant)
     new, extra = {}, {}
     if layout == "library" and set(functions) == {"rhs", "inverse", "outputs"}:
-        lib = compile_library(plant_library(plant), f"aris_plant_{plant.n_act}", cache_dir,
-                              flags=flags)
+        lib = compile_libraries(plant_library(plant), cache_dir, flags=flags)
         if lib is None:
             return plant  # no compiler, or the build failed (warned): the interpreted plant
         new = {"rhs": lib["aris_rhs"], "inverse": lib["aris_inverse"],

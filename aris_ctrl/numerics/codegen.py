@@ -40,6 +40,7 @@ seconds for the right-hand side alone.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -63,6 +64,7 @@ __all__ = [
     "cflags",
     "compile_enabled",
     "compile_function",
+    "compile_libraries",
     "compile_library",
     "compiler",
     "default_cache_dir",
@@ -240,44 +242,74 @@ def compile_library(functions, name: str, cache_dir=None, *, flags=None,
         Name → compiled (external) Function; None (with a :class:`CompileWarning`) when
         there is no C compiler or the build or a load fails.
     """
-    functions = list(functions)
-    names = [f.name() for f in functions]
+    return compile_libraries({name: functions}, cache_dir, flags=flags, verbose=verbose)
+
+
+def compile_libraries(groups: dict, cache_dir=None, *, flags=None,
+                      verbose: bool = False) -> dict | None:
+    """:func:`compile_library` for several libraries at once (name → functions): the C is
+    generated in turn, then one ``gcc`` per library runs concurrently (independent
+    libraries use both cores of a two-core machine).
+
+    Returns
+    -------
+    dict or None
+        Function name → compiled Function, over every library; None (with a
+        :class:`CompileWarning`) when there is no compiler or a build or load fails.
+    """
+    groups = {name: list(fs) for name, fs in groups.items()}
+    names = [f.name() for fs in groups.values() for f in fs]
     if len(set(names)) != len(names):
-        raise ValueError(f"compile_library needs distinct function names, got {names}")
-    lib = _library(functions, name, cache_dir, flags, False, verbose)
-    if lib is None:
+        raise ValueError(f"compile_libraries needs distinct function names, got {names}")
+    libs = _libraries(groups, cache_dir, flags, False, verbose)
+    if libs is None:
         return None
-    out = {f.name(): _load(f, lib, False) for f in functions}
-    return None if any(out[f.name()] is f for f in functions) else out
+    out = {f.name(): _load(f, libs[name], False) for name, fs in groups.items() for f in fs}
+    return None if any(out[f.name()] is f for fs in groups.values() for f in fs) else out
 
 
 def _library(functions, name: str, cache_dir, flags, jac: bool, verbose: bool) -> Path | None:
     """The verified library of ``functions`` in the cache, built (under the entry's lock)
     when absent; None with a :class:`CompileWarning` when there is no compiler or the build
     fails."""
+    libs = _libraries({name: functions}, cache_dir, flags, jac, verbose)
+    return None if libs is None else libs[name]
+
+
+def _libraries(groups: dict, cache_dir, flags, jac: bool, verbose: bool) -> dict | None:
+    """:func:`_library` for several libraries (name → functions): the absent ones are
+    generated in turn and compiled by concurrent ``gcc`` processes, under every entry's
+    lock (taken in path order, so processes wanting overlapping sets cannot deadlock)."""
+    names = ", ".join(groups)
     cc = compiler()
     if cc is None:
         warnings.warn(f"no C compiler (or ARIS_CTRL_COMPILE=0): using the interpreted "
-                      f"{name!r}", CompileWarning, stacklevel=3)
+                      f"{names!r}", CompileWarning, stacklevel=4)
         return None
     flags = cflags(flags)
     cache = trusted_root(cache_dir) if cache_dir else trusted_root(
         default_cache_dir().parent, default_cache_dir().name)
-    lib = cache / f"{_c_name(name)}_{_key(functions, cc, flags, jac)[:20]}.so"
-    reason = _refusal(lib, cache)
-    if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
-        cache = refuse(reason, f"the compiled library {lib}") / "codegen"
-        lib = cache / lib.name
-    if not _verified(lib):
+    libs = {}
+    for name, functions in groups.items():
+        lib = cache / f"{_c_name(name)}_{_key(functions, cc, flags, jac)[:20]}.so"
+        reason = _refusal(lib, cache)
+        if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
+            lib = refuse(reason, f"the compiled library {lib}") / "codegen" / lib.name
+        libs[name] = lib
+    todo = sorted((lib, name) for name, lib in libs.items() if not _verified(lib))
+    if todo:
         try:
-            with entry_lock(lib.with_suffix(".lock")):
-                if not _verified(lib):  # not compiled meanwhile by another process
-                    _build(functions, lib, cc, flags, jac, verbose)
+            with contextlib.ExitStack() as stack:
+                for lib, _ in todo:
+                    stack.enter_context(entry_lock(lib.with_suffix(".lock")))
+                # not compiled meanwhile by another process:
+                todo = [(groups[name], lib) for lib, name in todo if not _verified(lib)]
+                _build_many(todo, cc, flags, jac, verbose)
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-            warnings.warn(f"compiling {name!r} failed ({exc}); using the interpreted "
-                          f"function", CompileWarning, stacklevel=3)
+            warnings.warn(f"compiling {names!r} failed ({exc}); using the interpreted "
+                          f"function", CompileWarning, stacklevel=4)
             return None
-    return lib
+    return libs
 
 
 def _load(f: ca.Function, lib: Path, jac: bool) -> ca.Function:
@@ -312,34 +344,50 @@ def _verified(lib: Path) -> bool:
 def _build(functions, lib: Path, cc: str, flags, jac: bool, verbose: bool) -> None:
     """Generate C for ``functions`` (and their Jacobians) into one file and compile it to
     ``lib`` (atomically)."""
+    _build_many([(functions, lib)], cc, flags, jac, verbose)
+
+
+def _build_many(items, cc: str, flags, jac: bool, verbose: bool) -> None:
+    """:func:`_build` for each ``(functions, lib)`` of ``items``: the C generated in turn
+    (CasADi is not thread-safe), then one ``gcc`` per library, all running at once."""
     import time
 
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-") as tmp:
-        src = f"{lib.stem}.c"
-        cg = ca.CodeGenerator(src, {"with_header": False})
-        for f in functions:
-            cg.add(f)
-            if jac:
-                cg.add(f.jacobian())
-        cg.generate(tmp + os.sep)
-        out = Path(tmp) / lib.name
-        cmd = [cc, *flags, str(Path(tmp) / src), "-o", str(out), "-lm"]
-        t0 = time.perf_counter()
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        seconds = time.perf_counter() - t0
-        if res.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)}: {res.stderr.strip()[:2000]}")
-        names = ", ".join(f.name() for f in functions)
-        if verbose:
-            print(f"compiled {names} in {seconds:.1f} s: {' '.join(cmd)}")
-        meta = {"function": names, "instructions": _n_instructions(functions),
-                "with_jacobian": jac, "c_bytes": (Path(tmp) / src).stat().st_size,
-                "compile_s": seconds, "command": cmd[:1] + list(flags),
-                "casadi": ca.__version__,
-                "sha256": hashlib.sha256(out.read_bytes()).hexdigest()}
-        os.replace(out, lib)  # whole or not at all: a reader never sees half a library
-        write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
+    with contextlib.ExitStack() as stack:
+        jobs = []
+        for functions, lib in items:
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(stack.enter_context(
+                tempfile.TemporaryDirectory(dir=lib.parent, prefix=".build-")))
+            src = tmp / f"{lib.stem}.c"
+            cg = ca.CodeGenerator(src.name, {"with_header": False})
+            for f in functions:
+                cg.add(f)
+                if jac:
+                    cg.add(f.jacobian())
+            cg.generate(str(tmp) + os.sep)
+            cmd = [cc, *flags, str(src), "-o", str(tmp / lib.name), "-lm"]
+            jobs.append((functions, lib, src, cmd, time.perf_counter(), subprocess.Popen(
+                cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)))
+        failed = []
+        for functions, lib, src, cmd, t0, proc in jobs:
+            _, err = proc.communicate()
+            seconds = time.perf_counter() - t0
+            if proc.returncode != 0:
+                failed.append(f"{' '.join(cmd)}: {err.strip()[:2000]}")
+                continue
+            names = ", ".join(f.name() for f in functions)
+            if verbose:
+                print(f"compiled {names} in {seconds:.1f} s: {' '.join(cmd)}")
+            out = src.parent / lib.name
+            meta = {"function": names, "instructions": _n_instructions(functions),
+                    "with_jacobian": jac, "c_bytes": src.stat().st_size,
+                    "compile_s": seconds, "command": cmd[:1] + list(flags),
+                    "casadi": ca.__version__,
+                    "sha256": hashlib.sha256(out.read_bytes()).hexdigest()}
+            os.replace(out, lib)  # whole or not at all: a reader never sees half a library
+            write_text_atomic(lib.with_suffix(".json"), json.dumps(meta, indent=1))
+        if failed:
+            raise RuntimeError("; ".join(failed))
 
 
 def _n_instructions(functions) -> int | None:
