@@ -439,13 +439,13 @@ def _locate_event(plant, run, xa, ta, tb, limit, n_sub: int = 32) -> FullExtensi
     ts = np.linspace(ta, tb, n_sub + 1)
     try:
         X, tau_min = run.sub(xa, ta, tb, n_sub)
-        margins = [_margin(xk, tk, limit) for xk, tk in zip(X, tau_min, strict=True)]
+        margins = np.where(np.all(np.isfinite(X), axis=1), tau_min - limit, -1.0)  # _margin
     except RuntimeError:
-        margins = [-1.0] * n_sub
-    bad = [k for k, m in enumerate(margins) if m <= 0]
-    if not bad:
+        margins = np.full(n_sub, -1.0)
+    bad = np.flatnonzero(margins <= 0)
+    if len(bad) == 0:
         return None
-    k = bad[0]
+    k = int(bad[0])
     x_lo = xa if k == 0 else X[k - 1]
     t_lo, t_hi = ts[k], ts[k + 1]
 
@@ -617,8 +617,9 @@ class _FusedRun:
         return ca.Function(f"sim_chunk_{n}", [x0, P], [X, self.cache["tau_min"].map(n)(X)])
 
     def chunk(self, x, ta, tb, n):
-        X, tau_min = _buffer_call(self._function("chunk", n, self._build_chunk), x,
-                                  np.r_[ta, tb - ta, self.p_num])
+        P = np.empty(len(self.p_num) + 2)  # [t_a, h, parameters]
+        P[0], P[1], P[2:] = ta, tb - ta, self.p_num
+        X, tau_min = _buffer_call(self._function("chunk", n, self._build_chunk), x, P)
         return X, tau_min.ravel()
 
     sub = chunk
