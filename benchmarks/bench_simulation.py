@@ -178,7 +178,42 @@ def figures(old_plant, new_plant, repeat: int) -> dict:
                           for f in ("x", "q", "transmission", "length", "energy", "kinetic",
                                     "closure", "position_S", "inputs")}
         d["ode"] = ode_alone(paths, inputs, k, span, repeat)
+        d["breakdown"] = breakdown(new_plant, inputs, k, repeat)
         out[name] = d
+    return out
+
+
+def breakdown(plant, inputs, k, repeat) -> dict:
+    """Where the new path's CPU goes in one run: the CasADi calls by kind (the chunks'
+    integration and transmission checks, the event's sub-grid and Brent iterations, the
+    recorded outputs), the rest being Python (medians over ``repeat`` runs)."""
+    from aris_ctrl.analysis import simulate as sim
+
+    grid = np.linspace(0.0, 10.0, 1001)
+    orig, spent = sim._buffer_call, {}
+
+    def timed(f, *args):
+        c0 = time.process_time()
+        try:
+            return orig(f, *args)
+        finally:
+            name = f.name()
+            kind = ("event" if name in ("sim_chunk_32", "sim_chunk_1", "tau_min") else
+                    "outputs" if name.startswith("sim_collect") else "chunks")
+            spent[kind] = spent.get(kind, 0.0) + time.process_time() - c0
+    sim._buffer_call = timed
+    rows = []
+    try:
+        for _ in range(repeat):
+            spent.clear()
+            c0 = time.process_time()
+            sim.simulate(plant, grid, inputs, stiffness=k)
+            rows.append({**spent, "total": time.process_time() - c0})
+    finally:
+        sim._buffer_call = orig
+    out = {key: statistics.median(r.get(key, 0.0) for r in rows)
+           for key in ("chunks", "event", "outputs", "total")}
+    out["python"] = out["total"] - out["chunks"] - out["event"] - out["outputs"]
     return out
 
 
@@ -259,6 +294,12 @@ def report(R: dict) -> str:
     for k, v in R["flags"].items():
         L.append(f"| `{k}` | {_ms(v['wall_s'])} | {_ms(v['cpu_s'])} ({_ms(v['gcc_cpu_s'])}) | "
                  f"{v['rhs_us']:.2f} µs | {v['outputs_us']:.2f} µs |")
+    L += ["", "Where the new path's CPU goes, per run (median): "
+          + "; ".join(f"{name}: " + ", ".join(
+              f"{key} {_ms(R['figures'][name]['breakdown'][key])}"
+              for key in ("chunks", "event", "outputs", "python", "total"))
+              for name in ("fig2", "fig1")) + " (chunks: integration and transmission "
+          "checks; event: sub-grid and Brent iterations; outputs: the recorded outputs)."]
     L += ["", "Agreement, new vs old (largest relative difference over the run):", ""]
     for name in ("fig2", "fig1"):
         d = R["figures"][name]
