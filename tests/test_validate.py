@@ -244,3 +244,21 @@ def test_sampled_loop_in_chunks_equals_one_mapaccum(nominal_plant, design, monke
     for name in ("z", "stator", "flotor_acc", "gaps", "forces"):
         assert np.array_equal(getattr(run, name), getattr(ref, name)), name
     assert run.min_transmission == ref.min_transmission
+
+
+def test_continuous_dwell_of_an_unstable_loop_fails_at_once(nominal_plant, design):
+    """A continuous dwell whose linearized loop grows past DWELL_GROWTH_LIMIT is refused
+    before CVODES starts (it would grind at NaN for minutes): positive feedback, −K, is
+    unstable by a wide margin; the stable loop's dwell still runs."""
+    from aris_ctrl.design.loop import closed_loop_matrices
+    from aris_ctrl.design.validate import DWELL_GROWTH_LIMIT, DwellRunner, dwell_amplitude
+    from aris_ctrl.errors import ArisError
+
+    _, dp, Kc, _ = design
+    A = closed_loop_matrices(dp, -Kc)[0]
+    sigma = np.linalg.eigvals(A).real.max()
+    assert sigma * 2.0 / 0.01 > math.log(DWELL_GROWTH_LIMIT)  # the premise: it must diverge
+    runner = DwellRunner(nominal_plant, dp, -Kc, stiffness=K_LOW)
+    with pytest.raises(ArisError, match=r"0.01 Hz not run: the linearized closed loop is "
+                                        r"unstable \(largest real part \+"):
+        runner(0.01, 2, dwell_amplitude(0.01, 2, 0.005))

@@ -361,6 +361,11 @@ def _tustin_map(Kc, Kd):
     return ima, -0.5 * h * B
 
 
+DWELL_GROWTH_LIMIT = 1e6
+"""Largest growth ``exp(σ_max T)`` of the linearized closed loop over a continuous dwell of
+``T`` seconds for which the nonlinear dwell is still integrated (:class:`DwellRunner`)."""
+
+
 class DwellRunner:
     """Sine dwells of one controller on the nonlinear loop, from one integrator.
 
@@ -398,6 +403,7 @@ class DwellRunner:
         self.L = NonlinearLoop(plant, dp, K, stiffness, damping, compiled=compiled and self.sampled)
         L = self.L
         self._A, self._B, _, _ = closed_loop_matrices(dp, self.Kc)  # the starting states
+        self._growth_rate = float(np.linalg.eigvals(self._A).real.max())  # 1/s
         z = ca.MX.sym("z", L.N)
         p = ca.MX.sym("p", 7)  # [f (Hz), stator amplitudes (6)]
         tau = ca.MX.sym("tau")  # periods
@@ -425,6 +431,18 @@ class DwellRunner:
             self._Cy, self._Dyf = G.C[mi], G.D[np.ix_(mi, fi)]  # y = Cy x + Dyf f (a_s = 0)
             self._tustin = _tustin_map(self.Kc, K)
 
+    def _check_growth(self, f_hz: float) -> None:
+        """Refuse a continuous dwell that cannot end: when the linearized closed loop grows
+        by more than :data:`DWELL_GROWTH_LIMIT` over the dwell (``σ_max · periods / f``),
+        the nonlinear run diverges, and CVODES spends minutes in ever smaller steps at NaN
+        before it says so (seen in Monte-Carlo samples at unstable corners: > 30 min)."""
+        T = self.periods / f_hz
+        if self._growth_rate * T > math.log(DWELL_GROWTH_LIMIT):
+            raise ArisError(
+                f"continuous dwell at {f_hz:g} Hz not run: the linearized closed loop is "
+                f"unstable (largest real part {self._growth_rate:+.3g} 1/s) and would grow "
+                f"by e^{self._growth_rate * T:.0f} over the dwell's {T:g} s")
+
     def __call__(self, f_hz: float, axis: int, amp: float,
                  offset=None) -> tuple[complex, ClosedLoopRun]:
         """Measured ``T_axis,axis(f)`` (complex) and the run, for the stator acceleration
@@ -440,6 +458,7 @@ class DwellRunner:
             zc[:6] += np.asarray(offset, float)
         L = self.L
         if not self.sampled:
+            self._check_growth(f_hz)
             z0 = zc
             Z = np.hstack([z0.reshape(-1, 1), np.array(self._F(x0=z0, p=pv)["xf"])]).T
             t_grid = self.tau / f_hz
