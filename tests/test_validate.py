@@ -244,3 +244,64 @@ def test_sampled_loop_in_chunks_equals_one_mapaccum(nominal_plant, design, monke
     for name in ("z", "stator", "flotor_acc", "gaps", "forces"):
         assert np.array_equal(getattr(run, name), getattr(ref, name)), name
     assert run.min_transmission == ref.min_transmission
+
+
+def test_compiled_step_equals_the_mapaccum_and_serves_every_controller_of_its_shape(
+        nominal_plant, design, monkeypatch, tmp_path):
+    """The whole zero-order-hold step compiled with its loop (one C call per run) gives the
+    run of the step in CasADi's virtual machine (chunks of one mapaccum, the same compiled
+    plant) to round-off, and the interpreted plant's to 1e-12 relative; a controller of
+    other matrices but the same shape (a state-coordinate change of the first: the same
+    loop) runs on the same library, which a second build loads instead of compiling."""
+    import control as ct
+
+    from aris_ctrl.design import validate as V
+    from aris_ctrl.numerics import codegen
+
+    monkeypatch.delenv("ARIS_CTRL_COMPILE", raising=False)
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("ARIS_CTRL_CACHE", str(tmp_path))
+    monkeypatch.setenv("ARIS_CTRL_CFLAGS", "-O0 -fPIC -shared")  # the plant's C in seconds
+    _, dp, _, Kd = design
+    h = float(Kd.dt)
+    t = np.arange(301) * h
+    S = np.zeros((len(t), 6))
+    S[:, 1] = 0.02 * np.sin(2 * np.pi * 9.0 * t)
+    S[:, 3] = 0.004 * np.cos(2 * np.pi * 4.0 * t)
+    noise = np.random.default_rng(5).normal(scale=1e-6, size=(len(t) - 1,
+                                                                len(dp.measurement_names)))
+    z0 = np.zeros(12 + Kd.nstates + dp.n_act)
+    z0[:6] = [0.003, -0.002, 0.001, 0.002, -0.001, 0.0015]
+    T = np.eye(Kd.nstates) + 0.1 * np.random.default_rng(6).normal(size=(Kd.nstates,) * 2)
+    Ti = np.linalg.inv(T)
+    Kd2 = ct.ss(T @ Kd.A @ Ti, T @ Kd.B, Kd.C @ Ti, Kd.D, Kd.dt)
+    runs, libs = {}, []
+    for name, K in (("K", Kd), ("K2", Kd2)):
+        L = V.NonlinearLoop(nominal_plant, dp, K, K_LOW, None, compiled=True)
+        libs.append(L.compiled_run())
+        zk = z0.copy()
+        for loop in V.LOOPS:
+            runs[name, loop] = simulate_closed_loop(nominal_plant, dp, K, t, S, zk,
+                                                    stiffness=K_LOW, noise=noise, loop=loop)
+    assert libs[0] is not None and libs[1] is libs[0]  # one library for both controllers
+    runs["interpreted"] = simulate_closed_loop(nominal_plant, dp, Kd, t, S, z0,
+                                               stiffness=K_LOW, noise=noise, compiled=False)
+    def close(run, ref, tol):
+        for field in ("flotor_acc", "gaps", "forces"):
+            a, b = getattr(run, field), getattr(ref, field)
+            assert np.abs(a - b).max() <= tol * np.abs(b).max(), field
+        a, b = run.z[:, :12], ref.z[:, :12]
+        assert np.abs(a - b).max() <= tol * np.abs(b).max(), "plant state"
+    ref = runs["K", "mapaccum"]
+    assert np.abs(ref.z[:, :12]).max() > 1e-3  # it moved
+    close(runs["K", "compiled"], ref, 1e-14)  # the same arithmetic, not the same code
+    close(runs["K2", "compiled"], runs["K2", "mapaccum"], 1e-14)  # K2's matrices are used
+    close(runs["interpreted"], ref, 1e-12)
+    # the same loop in other coordinates: equal to the rounding cond(T) amplifies
+    close(runs["K2", "compiled"], ref, 1e-9)
+    lib = libs[0].library
+    mtime = lib.stat().st_mtime_ns
+    nominal_plant.info.get("_codegen", {}).clear()  # forget this process's copies
+    again = V.NonlinearLoop(nominal_plant, dp, Kd2, K_LOW, None, compiled=True).compiled_run()
+    assert again.library == lib and not again.built and lib.stat().st_mtime_ns == mtime

@@ -47,6 +47,9 @@ __all__ = ["ClosedLoopRun", "ValidationResult", "DwellRunner", "NonlinearLoop",
 
 _STATOR = STATOR_INPUT_NAMES
 
+#: The sampled loop's implementations (:func:`simulate_closed_loop`'s ``loop``).
+LOOPS = ("compiled", "mapaccum")
+
 
 @dataclass
 class ClosedLoopRun:
@@ -108,6 +111,7 @@ class NonlinearLoop:
 
     def __init__(self, plant, dp: DesignPlant, K, stiffness=None, damping=None,
                  compiled: bool = False):
+        self.source_plant = plant  # the interpreted plant (the compiled libraries' keys)
         if compiled:
             from ..analysis.compiled import compiled_plant
 
@@ -127,11 +131,14 @@ class NonlinearLoop:
         nk = self.nk
         return z[:12], z[12:12 + nk], z[12 + nk:]
 
-    def plant_terms(self, x, f, a_s):
-        """ẋ, the measurements y (heads' axes, gaps) and all the plant's outputs by name."""
+    def plant_terms(self, x, f, a_s, P=None):
+        """ẋ, the measurements y (heads' axes, gaps) and all the plant's outputs by name
+        (``P``: the packed plant parameters, default the loop's)."""
+        P = self.P if P is None else P
+        par = self.par if P is self.P else self.plant.split_parameters(P)
         w = ca.vertcat(f, ca.MX.zeros(6), a_s)
-        xdot = self.plant.rhs(x, w, *self.par)
-        out = self.plant.named_outputs(x, w, self.P)
+        xdot = self.plant.rhs(x, w, *par)
+        out = self.plant.named_outputs(x, w, P)
         return xdot, ca.vertcat(out["accel"], out["gap"]), out
 
     def command(self, xk, y):
@@ -154,27 +161,111 @@ class NonlinearLoop:
     def zoh_step(self, z, t, a_fun, noise, substeps: int = 1, record: bool = False):
         """Sampled controller: one sample period (RK4 plant, exact coil lag, the
         controller's difference equation on the noisy measurement); with ``record`` also
-        :meth:`record` of the sample's start, from the outputs the measurement used."""
-        h = float(self.K.dt)
+        :meth:`record` of the sample's start, from the outputs the measurement used.  The
+        controller, the plant parameters and the coil data are constants of the graph
+        (:meth:`compiled_run`'s step takes them as inputs)."""
+        times = _stator_times(t, float(self.K.dt), substeps)
+        z_next, rec = self._zoh(z, lambda i: a_fun(times[i]), noise,
+                                (self.Ak, self.Bk, self.Ck, self.Dk), self.P,
+                                float(self.K.dt), self.wc, self.kf, substeps)
+        return (z_next, rec) if record else z_next
+
+    def _zoh(self, z, stator, noise, K, P, h, wc, kf, substeps):
+        """The zero-order-hold step: ``stator(i)`` the stator's acceleration at
+        :func:`_stator_times` ``[i]``, ``K`` = (A, B, C, D) of the sampled controller, ``P``
+        the packed plant parameters, ``h`` the sample time (s), ``wc`` the coils'
+        bandwidth (rad/s), ``kf`` their force per unit command — numbers, or symbols."""
+        Ak, Bk, Ck, Dk = K
         x, xk, f = self.split(z)
-        a_t = a_fun(t)
-        _, y, out = self.plant_terms(x, f, a_t)
-        rec = self.record(out, f, a_t) if record else None
+        a_t = stator(0)
+        _, y, out = self.plant_terms(x, f, a_t, P)
+        rec = self.record(out, f, a_t)
         y = y + noise
-        f_inf = self.kf * self.command(xk, y)
+        f_inf = kf * (ca.mtimes(Ck, xk) + ca.mtimes(Dk, y))
+        decay = math.exp if isinstance(wc, float) else ca.exp
 
         def f_at(tau):  # exact coil response to the held command
-            return f_inf + (f - f_inf) * math.exp(-self.wc * tau)
+            return f_inf + (f - f_inf) * decay(-wc * tau)
         xs, hs = x, h / substeps
         for j in range(substeps):
             t0 = j * hs
-            k1 = self.plant_terms(xs, f_at(t0), a_fun(t + t0))[0]
-            k2 = self.plant_terms(xs + hs / 2 * k1, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
-            k3 = self.plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), a_fun(t + t0 + hs / 2))[0]
-            k4 = self.plant_terms(xs + hs * k3, f_at(t0 + hs), a_fun(t + t0 + hs))[0]
+            a0, am, a1 = stator(3 * j), stator(3 * j + 1), stator(3 * j + 2)
+            k1 = self.plant_terms(xs, f_at(t0), a0, P)[0]
+            k2 = self.plant_terms(xs + hs / 2 * k1, f_at(t0 + hs / 2), am, P)[0]
+            k3 = self.plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), am, P)[0]
+            k4 = self.plant_terms(xs + hs * k3, f_at(t0 + hs), a1, P)[0]
             xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        z_next = ca.vertcat(xs, ca.mtimes(self.Ak, xk) + ca.mtimes(self.Bk, y), f_at(h))
-        return (z_next, rec) if record else z_next
+        z_next = ca.vertcat(xs, ca.mtimes(Ak, xk) + ca.mtimes(Bk, y), f_at(h))
+        return z_next, rec
+
+    def run_parameters(self) -> np.ndarray:
+        """The shared input ``p`` of :meth:`compiled_run`'s step: the sampled controller's
+        A, B, C, D (each column-major), the packed plant parameters, the sample time (s),
+        the coils' bandwidth (rad/s) and force per unit command."""
+        return np.concatenate([np.asarray(M, float).ravel(order="F")
+                               for M in (self.K.A, self.K.B, self.K.C, self.K.D)]
+                              + [self.P, [float(self.K.dt), self.wc, self.kf]])
+
+    def compiled_run(self, substeps: int = 1):
+        """The whole zero-order-hold step — measurement, controller, coil lags, RK4 and the
+        sample's :meth:`record` — as C with its loop over the samples
+        (:func:`aris_ctrl.numerics.stepper.compile_run`), or None when the plant is not
+        compiled (no compiler, ``ARIS_CTRL_COMPILE=0``, ``compiled=False``) or the build
+        fails.
+
+        The step is ``(z[N], u, p) → (z_next, record)`` with ``u`` = the stator's
+        acceleration at the sample's :func:`_stator_times` (6 per time, time by time) and
+        the measurement noise, ``p`` = :meth:`run_parameters`: the controller's matrices,
+        the plant parameters and the coil data are inputs, not constants, so one library
+        serves every controller of the same order (and measurement count), every plant
+        parameter vector (Monte-Carlo samples) and every sample rate.  Its C calls the
+        compiled plant's ``rhs`` (4 × ``substeps``) and ``outputs`` (once) and is linked
+        against their libraries; built once per machine, cached
+        (:func:`~aris_ctrl.numerics.codegen.default_cache_dir`), kept in the compiled
+        plant's ``info`` for the process."""
+        compiled = self.plant.info.get("compiled") or ()
+        if "rhs" not in compiled or "outputs" not in compiled:
+            return None
+        from ..numerics.codegen import library_path
+        from ..numerics.stepper import compile_run
+
+        ny = len(self.dp.measurement_names)
+        shape = (self.nk, ny, self.n, int(substeps))
+        cache = self.plant.info.setdefault("_compiled_runs", {})
+        if shape not in cache:
+            z = ca.MX.sym("z", self.N)
+            na = 6 * 3 * substeps
+            u = ca.MX.sym("u", na + ny)
+            p = ca.MX.sym("p", len(self.run_parameters()))
+            nk, n, k = self.nk, self.n, 0
+            mats = []
+            for r, c in ((nk, nk), (nk, ny), (n, nk), (n, ny)):
+                mats.append(ca.reshape(p[k:k + r * c], r, c))
+                k += r * c
+            P = p[k:k + len(self.P)]
+            h, wc, kf = p[k + len(self.P)], p[k + len(self.P) + 1], p[k + len(self.P) + 2]
+            z_next, rec = self._zoh(z, lambda i: u[6 * i:6 * i + 6], u[na:], tuple(mats),
+                                    P, h, wc, kf, int(substeps))
+            step = ca.Function(f"aris_zoh_{nk}_{ny}_{n}_{substeps}", [z, u, p],
+                               [z_next, rec], ["z", "u", "p"], ["z_next", "record"])
+            link = [library_path(getattr(self.source_plant, name), jacobian=False)
+                    for name in ("rhs", "outputs")]
+            cache[shape] = compile_run(step, link=link)
+        return cache[shape]
+
+    def stator_samples(self, a_fun, t, substeps: int = 1, params=None) -> np.ndarray:
+        """The stator's acceleration at every sample's :func:`_stator_times` (the same
+        CasADi expressions :meth:`zoh_step` evaluates): (6 · 3 ``substeps``, len(t)).
+        ``a_fun(t, p)`` with ``params`` ``p`` when given, else ``a_fun(t)``."""
+        ts = ca.MX.sym("t")
+        times = _stator_times(ts, float(self.K.dt), substeps)
+        if params is None:
+            fn = ca.Function("stator_samples", [ts], [ca.vertcat(*map(a_fun, times))])
+            return np.array(fn.map(len(t))(np.reshape(t, (1, -1))))
+        ps = ca.MX.sym("p", len(params))
+        fn = ca.Function("stator_samples", [ts, ps],
+                         [ca.vertcat(*(a_fun(tt, ps) for tt in times))])
+        return np.array(fn.map(len(t))(np.reshape(t, (1, -1)), params))
 
     def collect(self, t_grid, Z, a_fun, records=None) -> ClosedLoopRun:
         """The run from its states ``Z`` (N × nz); ``records`` (:meth:`record` columns of
@@ -198,6 +289,18 @@ class NonlinearLoop:
                              sampled=self.sampled)
 
 
+def _stator_times(t, h: float, substeps: int) -> list:
+    """The times within the sample from ``t`` at which the zero-order-hold step needs the
+    stator's acceleration: for each RK4 substep (length ``h / substeps``) its start,
+    middle and end, computed as the step computes them."""
+    hs = h / substeps
+    out = []
+    for j in range(substeps):
+        t0 = j * hs
+        out += [t + t0, t + t0 + hs / 2, t + t0 + hs]
+    return out
+
+
 def stator_function(stator, t_grid):
     if callable(stator):
         return stator
@@ -209,7 +312,8 @@ def stator_function(stator, t_grid):
 @renamed_keywords(k="stiffness", c="damping")
 def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, stiffness=None,
                          damping=None, substeps: int = 1, rtol: float = 1e-6, atol: float = 1e-10,
-                         noise=None, compiled: bool = True) -> ClosedLoopRun:
+                         noise=None, compiled: bool = True,
+                         loop: str = "compiled") -> ClosedLoopRun:
     """Run the nonlinear closed loop.
 
     Parameters
@@ -232,7 +336,14 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
         Sampled loop: measurement noise added at each sample (heads' axes ft/s², gaps ft).
     compiled : bool
         Sampled loop: the plant as compiled C when a compiler exists.
+    loop : {"compiled", "mapaccum"}
+        Sampled loop with a compiled plant: ``"compiled"`` runs the whole step as C with
+        its loop (:meth:`NonlinearLoop.compiled_run`, one call per run); ``"mapaccum"`` the
+        step in CasADi's MX virtual machine, in chunks of one ``mapaccum`` (the path before
+        it; the same arithmetic).  Without a compiled plant the loop is ``"mapaccum"``.
     """
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
     t_grid = np.asarray(t_grid, float)
     sampled = K.dt not in (0, None)
     L = NonlinearLoop(plant, dp, K, stiffness, damping, compiled=compiled and sampled)
@@ -250,13 +361,18 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
         if np.max(np.abs(np.diff(t_grid) - h)) > 1e-9 * max(1.0, h):
             raise ArisError("the sampled loop's output grid must be its sample times")
         ny = len(dp.measurement_names)
-        nz = ca.MX.sym("noise", ny)
-        # the step returns what collect keeps of each sample; run in chunks of one mapaccum
-        step = ca.Function("zoh_step", [z, t, nz],
-                           list(L.zoh_step(z, t, a_fun, nz, substeps, record=True)))
         M = len(t_grid) - 1
         Nn = np.zeros((M, ny)) if noise is None else np.asarray(noise, float)
-        Zs, (recs,) = run_chunked(step, z0, [t_grid[:-1].reshape(1, -1), Nn.T])
+        run = L.compiled_run(substeps) if loop == "compiled" else None
+        if run is not None:  # the whole step in C, one call
+            A = L.stator_samples(a_fun, t_grid[:-1], substeps)
+            Zs, recs = run(z0, np.vstack([A, Nn.T]), L.run_parameters())
+        else:
+            # the step returns what collect keeps of each sample; chunks of one mapaccum
+            nz = ca.MX.sym("noise", ny)
+            step = ca.Function("zoh_step", [z, t, nz],
+                               list(L.zoh_step(z, t, a_fun, nz, substeps, record=True)))
+            Zs, (recs,) = run_chunked(step, z0, [t_grid[:-1].reshape(1, -1), Nn.T])
         Z = np.hstack([z0.reshape(-1, 1), Zs]).T
         return L.collect(t_grid, Z, a_fun, recs)
     return L.collect(t_grid, Z, a_fun)
@@ -361,6 +477,11 @@ def _tustin_map(Kc, Kd):
     return ima, -0.5 * h * B
 
 
+def _dwell_stator(t, p):
+    """A dwell's stator acceleration at ``t`` (s): ``p = [f (Hz), amplitudes (6)]``."""
+    return p[1:] * ca.sin(2 * math.pi * p[0] * t)
+
+
 class DwellRunner:
     """Sine dwells of one controller on the nonlinear loop, from one integrator.
 
@@ -385,12 +506,17 @@ class DwellRunner:
     compiled : bool
         Sampled loop: the plant as compiled C when a compiler exists (false: interpreted,
         e.g. for a perturbed model whose C is not cached).
+    loop : {"compiled", "mapaccum"}
+        Sampled loop: the whole step in C or in a ``mapaccum`` (see
+        :func:`simulate_closed_loop`).
     """
 
     @renamed_keywords(k="stiffness", c="damping")
     def __init__(self, plant, dp, K, *, Kc=None, periods: float = 2.0,
                  points_per_period: int = 64, stiffness=None, damping=None,
-                 compiled: bool = True):
+                 compiled: bool = True, loop: str = "compiled"):
+        if loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
         self.dp, self.K = dp, K
         self.Kc = Kc if Kc is not None else K
         self.periods = float(periods)
@@ -413,10 +539,9 @@ class DwellRunner:
             t = ca.MX.sym("t")
             ny = len(dp.measurement_names)
 
-            def a_fun(tt):
-                return p[1:] * ca.sin(2 * math.pi * p[0] * tt)
+            self._run = L.compiled_run() if loop == "compiled" else None
             self._step = ca.Function("dwell_step", [z, t, p], [
-                L.zoh_step(z, t, a_fun, ca.DM.zeros(ny))])
+                L.zoh_step(z, t, lambda tt: _dwell_stator(tt, p), ca.DM.zeros(ny))])
             self._maps = {}
             G = dp.linear
             outs, ins = list(G.output_labels), list(G.input_labels)
@@ -424,6 +549,7 @@ class DwellRunner:
             fi = [ins.index(f"f_act{j + 1}") for j in range(L.n)]
             self._Cy, self._Dyf = G.C[mi], G.D[np.ix_(mi, fi)]  # y = Cy x + Dyf f (a_s = 0)
             self._tustin = _tustin_map(self.Kc, K)
+            self._ny = ny
 
     def __call__(self, f_hz: float, axis: int, amp: float,
                  offset=None) -> tuple[complex, ClosedLoopRun]:
@@ -438,7 +564,7 @@ class DwellRunner:
         zc = _steady_state(self._A, self._B, axis, amp, omega)
         if offset is not None:
             zc[:6] += np.asarray(offset, float)
-        L = self.L
+        L, recs = self.L, None
         if not self.sampled:
             z0 = zc
             Z = np.hstack([z0.reshape(-1, 1), np.array(self._F(x0=z0, p=pv)["xf"])]).T
@@ -453,15 +579,20 @@ class DwellRunner:
                 xk = self._tustin[0] @ zc[12:12 + nkc] + self._tustin[1] @ y0
             z0 = np.concatenate([zc[:12], xk, zc[12 + nkc:]])
             M = max(int(round(self.periods / f_hz / h)), 8)
-            if M not in self._maps:
-                self._maps[M] = self._step.mapaccum("dwell_run", M)
             t_grid = np.arange(M + 1) * h
-            Zs = np.array(self._maps[M](z0, t_grid[:-1].reshape(1, -1), pv))
+            if self._run is not None:  # the whole step in C, one call
+                A = L.stator_samples(_dwell_stator, t_grid[:-1], params=pv)
+                Zs, recs = self._run(z0, np.vstack([A, np.zeros((self._ny, M))]),
+                                     L.run_parameters())
+            else:
+                if M not in self._maps:
+                    self._maps[M] = self._step.mapaccum("dwell_run", M)
+                Zs = np.array(self._maps[M](z0, t_grid[:-1].reshape(1, -1), pv))
             Z = np.hstack([z0.reshape(-1, 1), Zs]).T
 
         def stator(t):
             return ca.DM(av) * ca.sin(omega * t)
-        run = L.collect(t_grid, Z, stator)
+        run = L.collect(t_grid, Z, stator, recs)
         T = 1.0 / f_hz
         sel = run.t >= run.t[-1] - T - 1e-9 * T  # the last whole period
         tt, yy = run.t[sel], run.flotor_acc[sel, axis]
@@ -507,7 +638,8 @@ def broadband_inputs(dp: DesignPlant, Kd, validation, duration: float | None = N
 
 @renamed_keywords(k="stiffness", c="damping")
 def broadband_run(plant, dp: DesignPlant, Kd, validation, *, stiffness=None, damping=None,
-                  duration: float | None = None, compiled: bool = True) -> ClosedLoopRun:
+                  duration: float | None = None, compiled: bool = True,
+                  loop: str = "compiled") -> ClosedLoopRun:
     """The validation's broadband run of the sampled loop: ``duration`` s (default the
     design's ``duration_s``) of :func:`broadband_inputs`.
 
@@ -521,11 +653,13 @@ def broadband_run(plant, dp: DesignPlant, Kd, validation, *, stiffness=None, dam
         s.
     compiled : bool
         The plant as compiled C when a compiler exists.
+    loop : {"compiled", "mapaccum"}
+        See :func:`simulate_closed_loop`.
     """
     inp = broadband_inputs(dp, Kd, validation, duration)
     return simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"],
                                 stiffness=stiffness, damping=damping, noise=inp["noise"],
-                                compiled=compiled)
+                                compiled=compiled, loop=loop)
 
 
 @renamed_keywords(k="stiffness", c="damping")

@@ -302,3 +302,21 @@ def build_info(f: ca.Function, cache_dir=None, *, jacobian="auto", flags=None) -
     if meta is None or not meta.exists() or not lib.exists():
         return None
     return json.loads(meta.read_text())
+
+
+# --------------------------------------------------------------------------- for other builders
+def compiler_id(cc: str) -> str:
+    """The first line of ``cc --version`` (what a library's cache key names the compiler by)."""
+    return _compiler_id(cc)
+
+
+def verified_library(lib) -> bool:
+    """True when the library ``lib`` exists and its SHA-256 is the one its build recorded
+    (``lib`` with the suffix ``.json``: the build record :func:`compile_function` writes)."""
+    return _verified(Path(lib))
+
+
+def library_refusal(lib, cache) -> str | None:
+    """Why ``lib`` or its build record in the cache folder ``cache`` must not be used
+    (other users could write them), or None."""
+    return _refusal(Path(lib), Path(cache))
