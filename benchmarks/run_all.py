@@ -15,7 +15,12 @@ Measured (each the median of ``--repeat`` runs unless said otherwise):
   sampled loop: discrete controller, zero-order hold, RK4 in one ``mapaccum``), interpreted
   and compiled, with what one sample costs (when ``aris_ctrl.design.validate`` exists);
 * linearization at home (first call, which builds the symbolic Jacobian, and warm);
-* LMI vs Riccati synthesis (when ``aris_ctrl.design.synthesis`` exists).
+* LMI vs Riccati synthesis (when ``aris_ctrl.design.synthesis`` exists);
+* issue 16's rows, old and new side by side in the same run: the formulations
+  (``bench_formulations.py``: the right-hand side, figure 2, the compile) and the sampled
+  closed loop and the main job (``bench_loop.py``: the old ``mapaccum`` loop and the
+  expanded formulation against the whole step in C).  ``--only formulations`` or
+  ``--only loop`` measures one of them and replaces its section of ``--out``.
 
 Where a target is missed the report says what bounds it (counts of operations, integrator
 statistics, a profile).  Run: ``python benchmarks/run_all.py``.
@@ -44,7 +49,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import bench_formulations, compare_sympy  # noqa: E402
+from benchmarks import bench_formulations, bench_loop, compare_sympy  # noqa: E402
 
 TARGETS = {
     "build_s": 5.0,          # 48-coordinate build
@@ -612,7 +617,22 @@ def report(R: dict) -> str:
     text = "\n".join(L)
     if R.get("formulations"):
         text = _splice(text, bench_formulations.report(R["formulations"]))
-    return text
+    if R.get("loop"):
+        text = _splice(text, bench_loop.report(R["loop"]), bench_loop.SECTION)
+    return _splice(text, SIMULATOR_PLACEHOLDER, SIMULATOR_SECTION) \
+        if SIMULATOR_SECTION not in text else text
+
+
+#: Issue 16's simulator and compile rows (figure 2 per 10 s, the plant's first C compile),
+#: measured by ``benchmarks/bench_simulation.py`` (another engineer's part): their section
+#: is kept as it is in RESULTS.md, or this placeholder written where there is none.
+SIMULATOR_SECTION = "## Simulator and the plant's C compile, old and new (issue 16)"
+SIMULATOR_PLACEHOLDER = (
+    f"{SIMULATOR_SECTION}\n\n"
+    "<!-- PLACEHOLDER: the rows of `benchmarks/bench_simulation.py` (figure 2, wall per 10 s "
+    "simulated; the first run's C compile of the plant), old and new side by side, with "
+    "their ratios and what bounds each figure that misses its goal. -->\n"
+    "*To be filled from `benchmarks/bench_simulation.py`.*\n")
 
 
 def _report_header(R: dict) -> list[str]:
@@ -1091,10 +1111,9 @@ def _syn_cell(syn: dict, method: str) -> str:
     return fmt_t(r.get("seconds"))
 
 
-def _splice(text: str, section: str) -> str:
-    """``text`` with its formulations section replaced by ``section`` (or ``section`` put
-    before "## Build" when it has none)."""
-    head = bench_formulations.SECTION
+def _splice(text: str, section: str, head: str = bench_formulations.SECTION) -> str:
+    """``text`` with its section ``head`` (default the formulations') replaced by
+    ``section`` (or ``section`` put before "## Build" when it has none)."""
     if head in text:
         i = text.index(head)
         j = text.find("\n## ", i + len(head))
@@ -1130,9 +1149,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cap", type=float, default=600.0,
                     help="time cap of the closed-loop and synthesis runs, s")
     ap.add_argument("--duration", type=float, default=100.0, help=argparse.SUPPRESS)
-    ap.add_argument("--only", choices=["formulations"], default=None,
+    ap.add_argument("--only", choices=["formulations", "loop"], default=None,
                     help="measure only the old and new formulations side by side "
-                         "(bench_formulations.py) and replace that section of --out")
+                         "(bench_formulations.py), or the old and new sampled loop and "
+                         "main job (bench_loop.py), and replace that section of --out")
+    ap.add_argument("--no-job", action="store_true",
+                    help="--only loop: without the main job (two runs of a minute or more)")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     global N_ACT
@@ -1153,6 +1175,17 @@ def main(argv=None) -> int:
         old = a.out.read_text() if a.out.exists() else ""
         _write(a.out, _splice(old, bench_formulations.report(R)))
         print(bench_formulations.report(R))
+        return 0
+    if a.only == "loop":
+        R = bench_loop.run(a.duration, min(3, a.repeat), not a.no_job)
+        if a.json:
+            a.json.write_text(json.dumps(R, indent=1, default=str))
+        old = a.out.read_text() if a.out.exists() else ""
+        text = _splice(old, bench_loop.report(R), bench_loop.SECTION)
+        if SIMULATOR_SECTION not in text:
+            text = _splice(text, SIMULATOR_PLACEHOLDER, SIMULATOR_SECTION)
+        _write(a.out, text)
+        print(bench_loop.report(R))
         return 0
     sj = a.sympy_json or compare_sympy.default_out()
     if a.run_sympy:
@@ -1177,6 +1210,8 @@ def main(argv=None) -> int:
     R["closed_loop"] = bench_closed_loop(a.repeat, a.cap, a.duration)
     print("old and new formulations ...", flush=True)
     R["formulations"] = bench_formulations.run(a.repeat, duration=a.duration)
+    print("old and new sampled loop, main job ...", flush=True)
+    R["loop"] = bench_loop.run(a.duration, min(3, a.repeat))
     text = report(R)
     _write(a.out, text)
     if a.json:

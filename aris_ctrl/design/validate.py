@@ -49,6 +49,16 @@ _STATOR = STATOR_INPUT_NAMES
 
 #: The sampled loop's implementations (:func:`simulate_closed_loop`'s ``loop``).
 LOOPS = ("compiled", "mapaccum")
+#: The implementation used when ``loop`` is not given (a benchmark sets "mapaccum" to time
+#: the path before the compiled step).
+DEFAULT_LOOP = "compiled"
+
+
+def _loop(loop):
+    loop = DEFAULT_LOOP if loop is None else loop
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+    return loop
 
 
 @dataclass
@@ -313,7 +323,7 @@ def stator_function(stator, t_grid):
 def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, stiffness=None,
                          damping=None, substeps: int = 1, rtol: float = 1e-6, atol: float = 1e-10,
                          noise=None, compiled: bool = True,
-                         loop: str = "compiled") -> ClosedLoopRun:
+                         loop: str | None = None) -> ClosedLoopRun:
     """Run the nonlinear closed loop.
 
     Parameters
@@ -340,10 +350,10 @@ def simulate_closed_loop(plant, dp: DesignPlant, K, t_grid, stator, z0=None, *, 
         Sampled loop with a compiled plant: ``"compiled"`` runs the whole step as C with
         its loop (:meth:`NonlinearLoop.compiled_run`, one call per run); ``"mapaccum"`` the
         step in CasADi's MX virtual machine, in chunks of one ``mapaccum`` (the path before
-        it; the same arithmetic).  Without a compiled plant the loop is ``"mapaccum"``.
+        it; the same arithmetic).  Default :data:`DEFAULT_LOOP`.  Without a compiled plant
+        the loop is ``"mapaccum"``.
     """
-    if loop not in LOOPS:
-        raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+    loop = _loop(loop)
     t_grid = np.asarray(t_grid, float)
     sampled = K.dt not in (0, None)
     L = NonlinearLoop(plant, dp, K, stiffness, damping, compiled=compiled and sampled)
@@ -514,9 +524,8 @@ class DwellRunner:
     @renamed_keywords(k="stiffness", c="damping")
     def __init__(self, plant, dp, K, *, Kc=None, periods: float = 2.0,
                  points_per_period: int = 64, stiffness=None, damping=None,
-                 compiled: bool = True, loop: str = "compiled"):
-        if loop not in LOOPS:
-            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+                 compiled: bool = True, loop: str | None = None):
+        loop = _loop(loop)
         self.dp, self.K = dp, K
         self.Kc = Kc if Kc is not None else K
         self.periods = float(periods)
@@ -639,7 +648,7 @@ def broadband_inputs(dp: DesignPlant, Kd, validation, duration: float | None = N
 @renamed_keywords(k="stiffness", c="damping")
 def broadband_run(plant, dp: DesignPlant, Kd, validation, *, stiffness=None, damping=None,
                   duration: float | None = None, compiled: bool = True,
-                  loop: str = "compiled") -> ClosedLoopRun:
+                  loop: str | None = None) -> ClosedLoopRun:
     """The validation's broadband run of the sampled loop: ``duration`` s (default the
     design's ``duration_s``) of :func:`broadband_inputs`.
 

@@ -1,0 +1,298 @@
+"""The sampled closed loop and the main job, old and new side by side in one run (issue 16).
+
+Each configuration runs in a child process of its own (a fresh process: no in-process cache
+shared between them), one after the other, on the same machine state:
+
+* **100 s of the sampled closed loop** — ``hinf_default.toml``'s broadband run (the design's
+  discrete controller at 1 kHz, zero-order hold, RK4; ISS-like stator input, sensor noise,
+  inertial start), compiled plant, for (formulation, loop) in :data:`LOOP_CONFIGS`:
+  ``expanded``/``mapaccum`` is the old implementation (Kane's M and f as one graph, the step
+  in CasADi's MX virtual machine in chunks of one ``mapaccum``), ``chains``/``mapaccum``
+  the new right-hand side with the old loop, ``chains``/``compiled`` the new one (the whole
+  step and its loop in C: ``NonlinearLoop.compiled_run``).  Wall and CPU time
+  (``time.process_time``) of the whole run, inputs included; the largest state difference
+  between the configurations' runs.
+* **the main job** ``aris-design design designs/hinf_default.toml --force`` (robust analysis
+  included) on a warm disk cache, for (formulation, loop) in :data:`JOB_CONFIGS`: wall and
+  CPU time, and its ``merits.json`` kept for comparison.
+
+The old loop is selected by :data:`aris_ctrl.design.validate.DEFAULT_LOOP` and the old
+formulation by ``build_plant``'s default (``bench_formulations._use_formulation``).
+
+Run ``python benchmarks/bench_loop.py --json out.json`` or through
+``benchmarks/run_all.py --only loop`` (writes the section of RESULTS.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+DESIGN = "hinf_default.toml"
+LOOP_CONFIGS = (("expanded", "mapaccum"), ("chains", "mapaccum"), ("chains", "compiled"))
+JOB_CONFIGS = (("chains", "mapaccum"), ("chains", "compiled"))
+SECTION = "## Sampled closed loop and main job, old and new (issue 16)"
+
+
+def _select(form: str, loop: str) -> None:
+    from aris_ctrl.design import validate
+    from benchmarks.bench_formulations import _use_formulation
+
+    _use_formulation(form)
+    validate.DEFAULT_LOOP = loop
+
+
+def _load() -> float:
+    return os.getloadavg()[0]
+
+
+def child_closed_loop(form: str, loop: str, duration: float, repeat: int, save) -> dict:
+    _select(form, loop)
+    from aris_ctrl.analysis.compiled import compiled_plant
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.loop import discretize
+    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.validate import NonlinearLoop, broadband_inputs, simulate_closed_loop
+    from benchmarks.run_all import _design_setup
+
+    d = _design_setup()
+    spec, plant, dp, k, c = d["spec"], d["plant"], d["dp"], d["k"], d["c"]
+    res = syn.synthesize(dp, spec.method, **method_options(spec.method, spec.synthesis))
+    Kd = discretize(dp.to_physical(res.controller, name="Kc"), spec.sample_time,
+                    spec.discretization)
+    t0 = time.perf_counter()
+    compiled_plant(plant)
+    step = NonlinearLoop(plant, dp, Kd, k, c, compiled=True).compiled_run() \
+        if loop == "compiled" else None
+    load_s = time.perf_counter() - t0
+    runs, cpu, loads = [], [], []
+    for _ in range(repeat):
+        loads.append(_load())
+        t0, c0 = time.perf_counter(), time.process_time()
+        inp = broadband_inputs(dp, Kd, spec.validation, duration)
+        run = simulate_closed_loop(plant, dp, Kd, inp["t"], inp["S"], inp["z0"], stiffness=k,
+                                   damping=c, noise=inp["noise"], compiled=True)
+        runs.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    if save:
+        np.savez(save, z=run.z[:, :12], acc=run.flotor_acc, gaps=run.gaps, forces=run.forces)
+    return {"formulation": form, "loop": loop, "wall_s": statistics.median(runs),
+            "cpu_s": statistics.median(cpu), "runs": runs, "cpus": cpu, "loads": loads,
+            "compile_or_load_s": load_s, "duration_s": float(inp["t"][-1]),
+            "n_samples": len(inp["t"]) - 1, "max_gap_ft": float(np.abs(run.gaps).max()),
+            "max_force_lbf": float(np.abs(run.forces).max()),
+            "step_library": None if step is None else step.library.name,
+            "step_compile_s": None if step is None else step.compile_s,
+            "rhs_instructions": plant.rhs.n_instructions(),
+            "outputs_instructions": plant.outputs.n_instructions()}
+
+
+def child_job(form: str, loop: str, out_dir: str) -> dict:
+    """The main job once (the disk cache warm), into ``out_dir``."""
+    _select(form, loop)
+    from aris_ctrl.cli import main as cli_main
+    from aris_ctrl.design.spec import designs_dir
+
+    load = _load()
+    t0, c0 = time.perf_counter(), time.process_time()
+    rc = cli_main(["design", str(designs_dir() / DESIGN), "--out", out_dir, "--force",
+                   "--quiet"])
+    return {"formulation": form, "loop": loop, "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0, "exit_code": rc, "load": load,
+            "load_end": _load()}
+
+
+def _run_child(args, timeout: float = 1800.0) -> dict:
+    cmd = [sys.executable, __file__, "--child", *args]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                           env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    except subprocess.TimeoutExpired:
+        return {"error": f"not finished in {timeout:.0f} s"}
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    return {"error": (p.stderr.strip().splitlines() or ["no output"])[-1][:300]}
+
+
+def _merits_difference(a: Path, b: Path) -> dict:
+    """Largest relative difference between the numbers of two merits.json (same keys)."""
+    worst = {"max_rel": 0.0, "where": None, "mismatched_keys": []}
+
+    def walk(x, y, path):
+        if isinstance(x, dict) and isinstance(y, dict):
+            for k in sorted(set(x) | set(y)):
+                if k not in x or k not in y:
+                    worst["mismatched_keys"].append(f"{path}/{k}")
+                elif "time" not in k:  # wall times differ by nature
+                    walk(x[k], y[k], f"{path}/{k}")
+        elif isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
+            for i, (u, v) in enumerate(zip(x, y, strict=True)):
+                walk(u, v, f"{path}[{i}]")
+        elif isinstance(x, int | float) and isinstance(y, int | float) \
+                and not isinstance(x, bool):
+            if np.isfinite(x) and np.isfinite(y):
+                r = abs(x - y) / max(abs(x), abs(y), 1e-300) if x != y else 0.0
+                if r > worst["max_rel"]:
+                    worst["max_rel"], worst["where"] = r, path
+        elif x != y:
+            worst["mismatched_keys"].append(path)
+    walk(json.loads(a.read_text()), json.loads(b.read_text()), "")
+    return worst
+
+
+def run(duration: float = 100.0, repeat: int = 3, job: bool = True) -> dict:
+    R = {"generated": time.strftime("%Y-%m-%d %H:%M %Z"), "load_at_start": _load(),
+         "duration": duration}
+    with tempfile.TemporaryDirectory() as tmp:
+        saved = {}
+        for form, loop in LOOP_CONFIGS:
+            print(f"closed loop ({form}, {loop}) ...", flush=True)
+            saved[form, loop] = Path(tmp) / f"{form}_{loop}.npz"
+            R.setdefault("closed_loop", {})[f"{form}/{loop}"] = _run_child(
+                ["closed-loop", form, loop, "--duration", str(duration), "--repeat",
+                 str(repeat), "--save", str(saved[form, loop])])
+        ref = saved["chains", "mapaccum"]
+        agree = {}
+        for (form, loop), path in saved.items():
+            if path.exists() and ref.exists() and path != ref:
+                a, b = np.load(path), np.load(ref)
+                agree[f"{form}/{loop}"] = {
+                    name: float(np.abs(a[name] - b[name]).max() / np.abs(b[name]).max())
+                    for name in ("z", "acc", "gaps", "forces")}
+        R["agreement_vs_chains_mapaccum"] = agree
+        if job:
+            merits = {}
+            for form, loop in JOB_CONFIGS:
+                print(f"main job ({form}, {loop}) ...", flush=True)
+                out = Path(tmp) / f"job_{form}_{loop}"
+                R.setdefault("job", {})[f"{form}/{loop}"] = _run_child(
+                    ["job", form, loop, "--out", str(out)])
+                merits[form, loop] = out / "hinf_default_report" / "merits.json"
+            a, b = (merits[c] for c in JOB_CONFIGS[:2])
+            if a.exists() and b.exists():
+                R["job_merits_difference"] = _merits_difference(a, b)
+    R["load_at_end"] = _load()
+    return R
+
+
+# --------------------------------------------------------------------------- report
+def _t(s) -> str:
+    if s is None:
+        return "—"
+    return f"{s * 1e3:.0f} ms" if s < 1 else f"{s:.3g} s" if s < 120 else f"{s / 60:.2g} min"
+
+
+def _ratio(old, new) -> str:
+    return "—" if not old or not new else f"{old / new:.2g}×"
+
+
+def report(R: dict) -> str:
+    cl, jb = R.get("closed_loop", {}), R.get("job", {})
+    L = [SECTION, "",
+         f"Measured {R['generated']} by `benchmarks/bench_loop.py` (alone or through "
+         f"`run_all.py --only loop`), every configuration in a child process of its own, one "
+         f"after the other; load average {R['load_at_start']:.1f} at the start, "
+         f"{R['load_at_end']:.1f} at the end (2 cores).  CPU time (`time.process_time`) is "
+         f"the robust figure on a shared machine; wall time is inflated by the load.", "",
+         "| measurement | old | new | ratio (CPU) | goal | verdict |",
+         "|---|---:|---:|---:|---:|---|"]
+    old, mid, new = (cl.get(k, {}) for k in ("expanded/mapaccum", "chains/mapaccum",
+                                             "chains/compiled"))
+    d = R["duration"]
+
+    def cell(r):
+        if r.get("cpu_s") is None:
+            return r.get("error", "—")
+        return f"{_t(r['cpu_s'])} CPU ({_t(r['wall_s'])} wall)"
+    ok = new.get("cpu_s") is not None and new["cpu_s"] * 100 / d <= 2.0
+    L.append(f"| {d:g} s of sampled closed loop (`hinf_default`'s broadband run, 1 kHz, ZOH, "
+             f"RK4, compiled plant); old: expanded formulation, step in a `mapaccum`; new: "
+             f"chains, the whole step in C | {cell(old)} | {cell(new)} | "
+             f"{_ratio(old.get('cpu_s'), new.get('cpu_s'))} | ≤ 2 s per 100 s | "
+             f"{'met' if ok else '**missed**'} |")
+    L.append(f"| … the new right-hand side with the old loop (chains, `mapaccum`) against the "
+             f"whole step in C (chains, compiled) | {cell(mid)} | {cell(new)} | "
+             f"{_ratio(mid.get('cpu_s'), new.get('cpu_s'))} | — | — |")
+    jo, jn = (jb.get(k, {}) for k in ("chains/mapaccum", "chains/compiled"))
+    if jb:
+        okj = jn.get("wall_s") is not None and jn["wall_s"] <= 30
+        L.append(f"| main job `aris-design design designs/hinf_default.toml` (robust analysis "
+                 f"included), warm cache; old: the step in a `mapaccum`; new: in C "
+                 f"| {cell(jo)} | {cell(jn)} | {_ratio(jo.get('cpu_s'), jn.get('cpu_s'))} | "
+                 f"≤ 30 s wall | {'met' if okj else '**missed**'} |")
+    L += ["", "Closed-loop runs (each the median of its repeats):", "",
+          "| formulation | loop | wall | CPU | per sample (CPU) | load (each run) | "
+          "largest gap | largest coil force | rhs / outputs instructions |",
+          "|---|---|---:|---:|---:|---|---:|---:|---|"]
+    for key, r in cl.items():
+        if r.get("cpu_s") is None:
+            L.append(f"| {key.replace('/', ' | ')} | {r.get('error', '—')} ||||||")
+            continue
+        L.append(f"| {r['formulation']} | {r['loop']} | {_t(r['wall_s'])} | {_t(r['cpu_s'])} "
+                 f"| {r['cpu_s'] / r['n_samples'] * 1e6:.1f} µs | "
+                 f"{', '.join(f'{v:.1f}' for v in r['loads'])} | {r['max_gap_ft']:.4g} ft | "
+                 f"{r['max_force_lbf']:.4g} lbf | {r['rhs_instructions']} / "
+                 f"{r['outputs_instructions']} |")
+    ag = R.get("agreement_vs_chains_mapaccum", {})
+    if ag:
+        L += ["", "Largest difference from the chains/`mapaccum` run, relative to its largest "
+              "value (plant state, flotor acceleration, gaps, coil forces): " + "; ".join(
+                  f"{k}: " + ", ".join(f"{v:.1e}" for v in a.values()) for k, a in ag.items())
+              + "."]
+    if jb:
+        L += ["", "| main job | wall | CPU | load (start → end) | exit code |",
+              "|---|---:|---:|---|---:|"]
+        for key, r in jb.items():
+            if r.get("cpu_s") is None:
+                L.append(f"| {key} | {r.get('error', '—')} ||||")
+                continue
+            L.append(f"| {key} | {_t(r['wall_s'])} | {_t(r['cpu_s'])} | {r['load']:.1f} → "
+                     f"{r['load_end']:.1f} | {r['exit_code']} |")
+        md = R.get("job_merits_difference")
+        if md:
+            L += ["", f"`merits.json` of the two jobs: largest relative difference of any "
+                  f"number {md['max_rel']:.1e} (at `{md['where']}`); keys that differ: "
+                  f"{md['mismatched_keys'] or 'none'}."]
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=100.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-job", action="store_true")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--from-json", type=Path, default=None)
+    ap.add_argument("--save", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--out", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.child:
+        kind, form, loop = a.child
+        out = (child_closed_loop(form, loop, a.duration, a.repeat, a.save)
+               if kind == "closed-loop" else child_job(form, loop, a.out))
+        print(json.dumps(out), flush=True)
+        return 0
+    R = json.loads(a.from_json.read_text()) if a.from_json else run(
+        a.duration, a.repeat, not a.no_job)
+    if a.json:
+        a.json.write_text(json.dumps(R, indent=1, default=str))
+    print(report(R))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
