@@ -180,15 +180,22 @@ class NonlinearLoop:
                                 float(self.K.dt), self.wc, self.kf, substeps)
         return (z_next, rec) if record else z_next
 
-    def _zoh(self, z, stator, noise, K, P, h, wc, kf, substeps):
+    def _zoh(self, z, stator, noise, K, P, h, wc, kf, substeps, kinematics=None):
         """The zero-order-hold step: ``stator(i)`` the stator's acceleration at
         :func:`_stator_times` ``[i]``, ``K`` = (A, B, C, D) of the sampled controller, ``P``
         the packed plant parameters, ``h`` the sample time (s), ``wc`` the coils'
-        bandwidth (rad/s), ``kf`` their force per unit command — numbers, or symbols."""
+        bandwidth (rad/s), ``kf`` their force per unit command — numbers, or symbols.
+
+        ``kinematics`` (``x → ẋ[0:6]``, optional): RK4's first stage from the outputs the
+        measurement evaluates — their ``udot`` is the right-hand side's ẋ[6:12] at the
+        sample's start, the coil force there f (the held command's exact response at τ = 0,
+        which equals f to rounding) — and this for the kinematic half: one right-hand side
+        fewer per sample, the same scheme."""
         Ak, Bk, Ck, Dk = K
         x, xk, f = self.split(z)
         a_t = stator(0)
         _, y, out = self.plant_terms(x, f, a_t, P)
+        first = None if kinematics is None else ca.vertcat(kinematics(x), out["udot"])
         rec = self.record(out, f, a_t)
         y = y + noise
         f_inf = kf * (ca.mtimes(Ck, xk) + ca.mtimes(Dk, y))
@@ -200,7 +207,8 @@ class NonlinearLoop:
         for j in range(substeps):
             t0 = j * hs
             a0, am, a1 = stator(3 * j), stator(3 * j + 1), stator(3 * j + 2)
-            k1 = self.plant_terms(xs, f_at(t0), a0, P)[0]
+            k1 = first if j == 0 and first is not None else \
+                self.plant_terms(xs, f_at(t0), a0, P)[0]
             k2 = self.plant_terms(xs + hs / 2 * k1, f_at(t0 + hs / 2), am, P)[0]
             k3 = self.plant_terms(xs + hs / 2 * k2, f_at(t0 + hs / 2), am, P)[0]
             k4 = self.plant_terms(xs + hs * k3, f_at(t0 + hs), a1, P)[0]
@@ -229,8 +237,10 @@ class NonlinearLoop:
         the plant parameters and the coil data are inputs, not constants, so one library
         serves every controller of the same order (and measurement count), every plant
         parameter vector (Monte-Carlo samples) and every sample rate.  Its C calls the
-        compiled plant's ``rhs`` (4 × ``substeps``) and ``outputs`` (once) and is linked
-        against their libraries; built once per machine, cached
+        compiled plant's ``outputs`` once (the measurement, the record and RK4's first
+        stage's dynamic half) and ``rhs`` 4 × ``substeps`` − 1 times, and the kinematic half
+        of the right-hand side once (:meth:`_kinematics`), and is linked against their
+        libraries; built once per machine, cached
         (:func:`~aris_ctrl.numerics.codegen.default_cache_dir`), kept in the compiled
         plant's ``info`` for the process."""
         compiled = self.plant.info.get("compiled") or ()
@@ -254,14 +264,34 @@ class NonlinearLoop:
                 k += r * c
             P = p[k:k + len(self.P)]
             h, wc, kf = p[k + len(self.P)], p[k + len(self.P) + 1], p[k + len(self.P) + 2]
+            kin, kin_lib = self._kinematics()
             z_next, rec = self._zoh(z, lambda i: u[6 * i:6 * i + 6], u[na:], tuple(mats),
-                                    P, h, wc, kf, int(substeps))
+                                    P, h, wc, kf, int(substeps), kinematics=kin)
             step = ca.Function(f"aris_zoh_{nk}_{ny}_{n}_{substeps}", [z, u, p],
                                [z_next, rec], ["z", "u", "p"], ["z_next", "record"])
             link = [library_path(getattr(self.source_plant, name), jacobian=False)
-                    for name in ("rhs", "outputs")]
+                    for name in ("rhs", "outputs")] + kin_lib
             cache[shape] = compile_run(step, link=link)
         return cache[shape]
+
+    def _kinematics(self):
+        """The right-hand side's kinematic half ``x → ẋ[0:6]`` (the pose's rates from the
+        twist: no dynamics, no parameters) compiled, and its library as a list; (None, [])
+        when it cannot be (the step then evaluates RK4's first stage in full)."""
+        from ..numerics.codegen import compile_function, library_path
+
+        src = self.source_plant.rhs
+        x = ca.SX.sym("x", 12)
+        args = [x] + [ca.SX.sym(f"a{i}", src.sparsity_in(i)) for i in range(1, src.n_in())]
+        try:
+            kin = ca.Function("aris_kinematics", [x], [src(*args)[0:6]], ["x"], ["qdot"],
+                              {"cse": True})
+        except RuntimeError:  # the kinematic half depends on more than the state
+            return None, []
+        fc = compile_function(kin, jacobian=False)
+        if fc is kin:
+            return None, []
+        return fc, [library_path(kin, jacobian=False)]
 
     def stator_samples(self, a_fun, t, substeps: int = 1, params=None) -> np.ndarray:
         """The stator's acceleration at every sample's :func:`_stator_times` (the same
