@@ -88,7 +88,9 @@ def child_closed_loop(form: str, loop: str, duration: float, repeat: int, save) 
         cpu.append(time.process_time() - c0)
     if save:
         np.savez(save, z=run.z[:, :12], acc=run.flotor_acc, gaps=run.gaps, forces=run.forces)
-    return {"formulation": form, "loop": loop, "wall_s": statistics.median(runs),
+    costs = _plant_costs(plant, run, k, c) if loop == "compiled" else None
+    return {"plant_costs_s": costs, "formulation": form, "loop": loop,
+            "wall_s": statistics.median(runs),
             "cpu_s": statistics.median(cpu), "runs": runs, "cpus": cpu, "loads": loads,
             "compile_or_load_s": load_s, "duration_s": float(inp["t"][-1]),
             "n_samples": len(inp["t"]) - 1, "max_gap_ft": float(np.abs(run.gaps).max()),
@@ -99,9 +101,85 @@ def child_closed_loop(form: str, loop: str, duration: float, repeat: int, save) 
             "outputs_instructions": plant.outputs.n_instructions()}
 
 
+def _plant_costs(plant, run, k, c, n: int = 5000, rounds: int = 7) -> dict:
+    """CPU time per call of the compiled plant's ``rhs`` and ``outputs`` (the calls the
+    compiled step makes), each over ``n`` states of the run through one ``Function.map``;
+    medians of ``rounds`` interleaved rounds."""
+    import casadi as ca
+
+    from aris_ctrl.analysis.compiled import compiled_plant
+
+    cp = compiled_plant(plant)
+    n = min(n, run.z.shape[0])
+    P = plant.parameters(k, c, dist_point=(0.0, 0.0, 0.0))
+    W = np.vstack([run.forces[:n].T, np.zeros((6, n)), run.stator[:n].T])
+    args = [ca.DM(run.z[:n, :12].T), ca.DM(W)] + [
+        ca.DM(np.tile(np.reshape(a, (-1, 1)), (1, n))) for a in plant.split_parameters(P)]
+    maps = {name: getattr(cp, name).map(n, "serial") for name in ("rhs", "outputs")}
+    times = {name: [] for name in maps}
+    for fm in maps.values():
+        fm(*args)
+    for _ in range(rounds):
+        for name, fm in maps.items():
+            c0 = time.process_time()
+            fm(*args)
+            times[name].append((time.process_time() - c0) / n)
+    return {name: statistics.median(v) for name, v in times.items()}
+
+
+#: The main job's phases timed in CPU (module, function, label): wrapped, not profiled
+#: (a profiler inflates Python-heavy code several-fold and leaves Fortran alone).
+JOB_PHASES = (
+    ("aris_ctrl.design.job", "_robust", "robust step"),
+    ("aris_ctrl.design.robustness", "sampled_analysis", "… sampled analysis (17 members)"),
+    ("aris_ctrl.design.margins", "loop_margins", "… nominal loop margins"),
+    ("aris_ctrl.design.robustness", "mu_analysis", "… μ analysis"),
+    ("aris_ctrl.design.margins", "disk_margin_curve",
+     "disk margins (`control.disk_margins`: slycot ab13md per frequency)"),
+    ("aris_ctrl.design.robustness", "mu_bound", "μ bounds (slycot ab13md per frequency)"),
+    ("aris_ctrl.design.margins", "_classic",
+     "classic loop-at-a-time margins (`control.stability_margins` on an FRD)"),
+    ("aris_ctrl.design.job", "_validate", "nonlinear validation"),
+    ("aris_ctrl.design.validate", "DwellRunner.__call__", "… sine dwells"),
+    ("aris_ctrl.design.validate", "broadband_run", "… broadband run"),
+    ("aris_ctrl.design.validate", "pose_robustness", "… pose robustness"),
+    ("aris_ctrl.report.report", "write_plots", "report plots (matplotlib)"),
+)
+
+
+def _time_phases() -> dict:
+    """Wrap :data:`JOB_PHASES` to accumulate their CPU time; the accumulator."""
+    import functools
+    import importlib
+
+    acc: dict = {}
+    for mod_name, attr, label in JOB_PHASES:
+        owner = importlib.import_module(mod_name)
+        *path, name = attr.split(".")
+        for p in path:
+            owner = getattr(owner, p)
+        f = getattr(owner, name, None)
+        if f is None:
+            continue
+
+        @functools.wraps(f)
+        def timed(*a, _f=f, _label=label, **kw):
+            c0 = time.process_time()
+            try:
+                return _f(*a, **kw)
+            finally:
+                e = acc.setdefault(_label, [0.0, 0])
+                e[0] += time.process_time() - c0
+                e[1] += 1
+        setattr(owner, name, timed)
+    return acc
+
+
 def child_job(form: str, loop: str, out_dir: str) -> dict:
-    """The main job once (the disk cache warm), into ``out_dir``."""
+    """The main job once (the disk cache warm), into ``out_dir``, with the CPU time of its
+    phases (:data:`JOB_PHASES`)."""
     _select(form, loop)
+    acc = _time_phases()
     from aris_ctrl.cli import main as cli_main
     from aris_ctrl.design.spec import designs_dir
 
@@ -111,7 +189,7 @@ def child_job(form: str, loop: str, out_dir: str) -> dict:
                    "--quiet"])
     return {"formulation": form, "loop": loop, "wall_s": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0, "exit_code": rc, "load": load,
-            "load_end": _load()}
+            "load_end": _load(), "phases_cpu_s": acc}
 
 
 def _run_child(args, timeout: float = 1800.0) -> dict:
@@ -252,7 +330,36 @@ def report(R: dict) -> str:
               "value (plant state, flotor acceleration, gaps, coil forces): " + "; ".join(
                   f"{k}: " + ", ".join(f"{v:.1e}" for v in a.values()) for k, a in ag.items())
               + "."]
+    pc = new.get("plant_costs_s")
+    if pc and new.get("cpu_s"):
+        per = new["cpu_s"] / new["n_samples"]
+        plant_s = 3 * pc["rhs"] + pc["outputs"]
+        L += ["", f"**What bounds the sampled loop.**  The goal, 2 s per 100 s at 1 kHz, is "
+              f"20 µs per sample, everything included.  The new step calls the compiled "
+              f"plant's C four times per sample: the outputs once (the measurement, the "
+              f"sample's record and RK4's first stage, whose dynamic half is the outputs' "
+              f"`udot`) and the right-hand side three times (RK4's other stages), plus the "
+              f"kinematic half of the first stage (a few hundred instructions).  Measured "
+              f"alone on the run's states in this process: right-hand side "
+              f"{pc['rhs'] * 1e6:.2f} µs, outputs {pc['outputs'] * 1e6:.2f} µs per call, so "
+              f"{plant_s * 1e6:.1f} µs of plant per sample against {per * 1e6:.1f} µs per "
+              f"sample for the whole run (inputs, stator samples and collection included): "
+              f"the loop around the plant costs {max(per - plant_s, 0) * 1e6:.1f} µs.  RK4 "
+              f"needs four evaluations of the dynamics per step, ≥ "
+              f"{(3 * pc['rhs'] + pc['outputs']) * 1e6:.0f} µs here whatever drives them; 2 s "
+              f"would need a right-hand side of ≲ {20 / 4:.0f} µs with the outputs' extra cost "
+              f"gone, or a scheme with fewer stages (not proposed here: its error against "
+              f"RK4 would have to be shown first)."]
     if jb:
+        ph = jn.get("phases_cpu_s") or {}
+        if ph:
+            L += ["", "CPU time of the new job's phases (each function wrapped, not profiled; "
+                  "the indented rows are part of the row above them, the solver rows part "
+                  "of several):", "", "| phase | CPU | calls |", "|---|---:|---:|"]
+            for _mod, _attr, label in JOB_PHASES:
+                if label in ph:
+                    L.append(f"| {label} | {_t(ph[label][0])} | {ph[label][1]} |")
+            L.append(f"| the whole job | {_t(jn['cpu_s'])} | 1 |")
         L += ["", "| main job | wall | CPU | load (start → end) | exit code |",
               "|---|---:|---:|---|---:|"]
         for key, r in jb.items():
