@@ -8,7 +8,9 @@ no import cycle, and no private ``_name`` used outside its module):
 ``conventions``   axis, state and input names, the transmission limit, units, constants
 ``files``         writing files whole, JSON-ready values, the TOML reader base
 ``numerics/``     ``codegen`` (compile any CasADi Function to C), ``cache`` (the cache
-                  folder, entries of serialized Functions) — nothing ARIS-specific
+                  folder, entries of serialized Functions), ``chunked`` and ``stepper``
+                  (a step function over many samples: chunks of one ``mapaccum``, or the
+                  step and its loop compiled) — nothing ARIS-specific
 ``model/``        ``data`` (the validated physical data classes), ``reader`` (model files)
 ``mechanics/``    ``kane`` (a generic Kane's-method engine on CasADi), ``linkage`` (one
                   linkage's kinematics), ``plant`` (the truth and nonlinear models),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -14,7 +15,22 @@ import pytest
 from aris_ctrl.numerics import codegen
 from aris_ctrl.numerics.stepper import compile_run
 
-pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+
+def _have_compiler() -> bool:
+    old = os.environ.pop("ARIS_CTRL_COMPILE", None)  # the suite switches compiling off
+    try:
+        return codegen.compiler() is not None
+    finally:
+        if old is not None:
+            os.environ["ARIS_CTRL_COMPILE"] = old
+
+
+pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
+
+
+@pytest.fixture(autouse=True)
+def _compiling(monkeypatch):
+    monkeypatch.delenv("ARIS_CTRL_COMPILE", raising=False)
 
 
 def toy_step(cache):
@@ -30,6 +46,16 @@ def toy_step(cache):
     z_next = z + p[0] * rhs_c(z, p[1:]) + ca.vertcat(0, u)
     step = ca.Function("stepper_toy", [z, u, p], [z_next, ca.vertcat(z[0] + z[1], u)])
     return step, lib
+
+
+def _tamper(lib: Path) -> None:
+    """Replace ``lib`` by a copy with its last byte flipped (a new file: the loaded one is
+    mapped by this process and must not change under it)."""
+    blob = bytearray(lib.read_bytes())
+    blob[-1] ^= 0xFF
+    tmp = lib.with_name(lib.name + ".tmp")
+    tmp.write_bytes(bytes(blob))
+    os.replace(tmp, lib)
 
 
 def _reference(step, z0, U, p):
@@ -79,18 +105,14 @@ def test_a_second_process_loads_the_library_and_a_tampered_one_is_rebuilt(tmp_pa
     Z, _ = first([0.3, -0.1], np.zeros((1, 5)), [0.01, 40.0, 0.5])
     assert out == ["False", repr(float(Z[0, -1]))]
     assert first.library.stat().st_mtime_ns == mtime  # loaded, not compiled again
-    blob = bytearray(first.library.read_bytes())  # a library that fails its SHA-256
-    blob[-1] ^= 0xFF
-    first.library.write_bytes(bytes(blob))
+    _tamper(first.library)
     rebuilt = compile_run(step, link=[lib], cache_dir=tmp_path)
     assert rebuilt.built and codegen.verified_library(rebuilt.library)
 
 
 def test_a_linked_library_that_fails_its_check_is_not_used(tmp_path):
     step, lib = toy_step(tmp_path)
-    blob = bytearray(lib.read_bytes())
-    blob[-1] ^= 0xFF
-    lib.write_bytes(bytes(blob))
+    _tamper(lib)
     with pytest.warns(codegen.CompileWarning, match="SHA-256"):
         assert compile_run(step, link=[lib], cache_dir=tmp_path) is None
 

@@ -9,9 +9,13 @@ matrices inside the CasADi graph, and each coil is a first-order lag to its forc
   the controller's fast poles make the loop stiff).
 * **Sampled controller** — zero-order hold: one sample period per step, the plant integrated
   by RK4 with the coil forces exact (exponential response to the held command), the
-  controller's difference equation on the (optionally noisy) measurements, in chunks of one
-  ``Function.mapaccum`` (:func:`aris_ctrl.numerics.chunked.run_chunked`), the step returning
-  what the run keeps of each sample; the plant is compiled C when a compiler exists.
+  controller's difference equation on the (optionally noisy) measurements, the step
+  returning what the run keeps of each sample.  With a compiler the whole step and its loop
+  over the samples are C (:meth:`NonlinearLoop.compiled_run`,
+  :mod:`aris_ctrl.numerics.stepper`: one call per run, the controller's matrices as
+  inputs); otherwise — or with ``loop="mapaccum"`` — the step runs in CasADi's virtual
+  machine in chunks of one ``Function.mapaccum``
+  (:func:`aris_ctrl.numerics.chunked.run_chunked`).
 
 :class:`DwellRunner` measures transmissibility (stator → flotor acceleration, per axis) by
 sine dwells from one loop built once, with frequency and amplitude as parameters; each dwell

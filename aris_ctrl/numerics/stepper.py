@@ -175,10 +175,13 @@ def compile_run(step: ca.Function, *, link=(), cache_dir=None, flags=None,
         failed) when there is no C compiler, a linked library is not verified, or the build
         or the load fails: the caller runs its interpreted path.
     """
+    shape = f"{step.name()} must be (z, u, p) → (z_next, r) with z_next like z"
+    if step.n_in() != 3 or step.n_out() != 2:
+        raise ValueError(shape)
     nz, nu, np_ = (_dense_column(step, "in", i) for i in range(3))
     nz_out, nr = (_dense_column(step, "out", i) for i in range(2))
-    if step.n_in() != 3 or step.n_out() != 2 or nz_out != nz:
-        raise ValueError(f"{step.name()} must be (z, u, p) → (z_next, r) with z_next like z")
+    if nz_out != nz:
+        raise ValueError(shape)
     cc = compiler()
     if cc is None:
         return None
