@@ -79,6 +79,9 @@ def test_compiled_run_equals_mapaccum_and_serves_any_parameters(tmp_path):
         np.testing.assert_allclose(Z, Zr, rtol=1e-14, atol=1e-15)
         np.testing.assert_allclose(R, Rr, rtol=1e-14, atol=1e-15)
         np.testing.assert_array_equal(R[1], U[0])  # the record of each sample, in order
+        Zc, Rc = run(z0, U, p, chunk=7)  # called 43 times, the state carried over
+        np.testing.assert_array_equal(Zc, Z)
+        np.testing.assert_array_equal(Rc, R)
     again = compile_run(step, link=[lib], cache_dir=tmp_path)
     assert again.library == run.library and not again.built
     with pytest.raises(ValueError, match="expected z0"):

@@ -119,7 +119,9 @@ class CompiledRun:
     compile_s: float | None
     _fn: object = field(repr=False, default=None)
 
-    def __call__(self, z0, U, p) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, z0, U, p, *, chunk: int = 10_000) -> tuple[np.ndarray, np.ndarray]:
+        """The run; the C loop is called for at most ``chunk`` samples at a time, so that
+        Python's signal handlers (an interrupt) run between calls."""
         z0 = np.ascontiguousarray(np.asarray(z0, float).ravel())
         p = np.ascontiguousarray(np.asarray(p, float).ravel())
         U = np.atleast_2d(np.asarray(U, float))
@@ -130,11 +132,15 @@ class CompiledRun:
         Uc = np.ascontiguousarray(U.T)  # row k = sample k: column-major (nu, M)
         Z = np.empty((M, self.nz))
         R = np.empty((M, self.nr))
-        flag = self._fn(z0.ctypes.data, Uc.ctypes.data, p.ctypes.data, M,
-                        Z.ctypes.data, R.ctypes.data)
-        if flag != 0:
-            where = "out of memory" if flag < 0 else f"at sample {flag - 1}"
-            raise RuntimeError(f"{self.library.name}: the step failed ({where})")
+        z = z0
+        for s in range(0, M, max(int(chunk), 1)):
+            m = min(M - s, max(int(chunk), 1))
+            flag = self._fn(z.ctypes.data, Uc[s:].ctypes.data, p.ctypes.data, m,
+                            Z[s:].ctypes.data, R[s:].ctypes.data)
+            if flag != 0:
+                where = "out of memory" if flag < 0 else f"at sample {s + flag - 1}"
+                raise RuntimeError(f"{self.library.name}: the step failed ({where})")
+            z = np.ascontiguousarray(Z[s + m - 1])
         return Z.T, R.T
 
 
