@@ -89,7 +89,8 @@ def child_closed_loop(form: str, loop: str, duration: float, repeat: int, save) 
     if save:
         np.savez(save, z=run.z[:, :12], acc=run.flotor_acc, gaps=run.gaps, forces=run.forces)
     costs = _plant_costs(plant, run, k, c) if loop == "compiled" else None
-    return {"plant_costs_s": costs, "formulation": form, "loop": loop,
+    pieces = _pieces(plant, dp, Kd, spec, k, c, duration) if loop == "compiled" else None
+    return {"plant_costs_s": costs, "pieces_cpu_s": pieces, "formulation": form, "loop": loop,
             "wall_s": statistics.median(runs),
             "cpu_s": statistics.median(cpu), "runs": runs, "cpus": cpu, "loads": loads,
             "compile_or_load_s": load_s, "duration_s": float(inp["t"][-1]),
@@ -99,6 +100,32 @@ def child_closed_loop(form: str, loop: str, duration: float, repeat: int, save) 
             "step_compile_s": None if step is None else step.compile_s,
             "rhs_instructions": plant.rhs.n_instructions(),
             "outputs_instructions": plant.outputs.n_instructions()}
+
+
+def _pieces(plant, dp, Kd, spec, k, c, duration) -> dict:
+    """CPU time of the compiled run's parts, as ``simulate_closed_loop`` does them: the
+    inputs (stator record, noise, inertial start), the stator's acceleration at every
+    sample's RK4 times (CasADi's linear interpolant), the C loop, the collection."""
+    from aris_ctrl.design.validate import NonlinearLoop, broadband_inputs, stator_function
+
+    out = {}
+
+    def timed(name, fn):
+        c0 = time.process_time()
+        r = fn()
+        out[name] = time.process_time() - c0
+        return r
+    inp = timed("inputs", lambda: broadband_inputs(dp, Kd, spec.validation, duration))
+    L = NonlinearLoop(plant, dp, Kd, k, c, compiled=True)
+    run = L.compiled_run()
+    t = inp["t"]
+    a_fun = stator_function(inp["S"], t)
+    A = timed("stator samples", lambda: L.stator_samples(a_fun, t[:-1]))
+    U, p = np.vstack([A, inp["noise"].T]), L.run_parameters()
+    Zs, recs = timed("C loop", lambda: run(inp["z0"], U, p))
+    Z = np.hstack([inp["z0"].reshape(-1, 1), Zs]).T
+    timed("collection", lambda: L.collect(t, Z, a_fun, recs))
+    return out
 
 
 def _plant_costs(plant, run, k, c, n: int = 5000, rounds: int = 7) -> dict:
@@ -343,8 +370,7 @@ def report(R: dict) -> str:
               f"alone on the run's states in this process: right-hand side "
               f"{pc['rhs'] * 1e6:.2f} µs, outputs {pc['outputs'] * 1e6:.2f} µs per call, so "
               f"{plant_s * 1e6:.1f} µs of plant per sample against {per * 1e6:.1f} µs per "
-              f"sample for the whole run (inputs, stator samples and collection included): "
-              f"the loop around the plant costs {max(per - plant_s, 0) * 1e6:.1f} µs.  RK4 "
+              f"sample for the whole run" + _pieces_text(new) + ".  RK4 "
               f"needs four evaluations of the dynamics per step, ≥ "
               f"{(3 * pc['rhs'] + pc['outputs']) * 1e6:.0f} µs here whatever drives them; 2 s "
               f"would need a right-hand side of ≲ {20 / 4:.0f} µs with the outputs' extra cost "
@@ -374,6 +400,18 @@ def report(R: dict) -> str:
                   f"number {md['max_rel']:.1e} (at `{md['where']}`); keys that differ: "
                   f"{md['mismatched_keys'] or 'none'}."]
     return "\n".join(L) + "\n"
+
+
+def _pieces_text(r: dict) -> str:
+    pc = r.get("pieces_cpu_s")
+    if not pc:
+        return ""
+    n = r["n_samples"]
+    return (" — of which, timed once more part by part: " + ", ".join(
+        f"{name} {v / n * 1e6:.1f} µs" for name, v in pc.items()) + " per sample (the C "
+        "loop's figure is the step itself: the plant's calls and the controller's "
+        "difference equation, the coil lags and the RK4 sums around them; the stator "
+        "samples are CasADi's linear interpolant at the three RK4 times of each sample)")
 
 
 def main(argv=None) -> int:
