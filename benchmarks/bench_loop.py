@@ -386,6 +386,10 @@ def report(R: dict) -> str:
                 if label in ph:
                     L.append(f"| {label} | {_t(ph[label][0])} | {ph[label][1]} |")
             L.append(f"| the whole job | {_t(jn['cpu_s'])} | 1 |")
+        if R.get("job_measured"):
+            L += ["", f"The main-job rows are from the run of {R['job_measured']} (the same "
+                  f"script; the closed-loop rows above were measured again afterwards, with "
+                  f"the part-by-part timing)."]
         L += ["", "| main job | wall | CPU | load (start → end) | exit code |",
               "|---|---:|---:|---|---:|"]
         for key, r in jb.items():
@@ -411,7 +415,14 @@ def _pieces_text(r: dict) -> str:
         f"{name} {v / n * 1e6:.1f} µs" for name, v in pc.items()) + " per sample (the C "
         "loop's figure is the step itself: the plant's calls and the controller's "
         "difference equation, the coil lags and the RK4 sums around them; the stator "
-        "samples are CasADi's linear interpolant at the three RK4 times of each sample)")
+        "samples are CasADi's linear interpolant at the three RK4 times of each sample).  "
+        "The C loop costs more than the plant's calls timed alone: the step's own "
+        "arithmetic is a few thousand flops (the controller's dense products, the coil "
+        "lags, the RK4 sums: ~2–3 µs), the rest most likely the plant's ~100 kB of "
+        "straight-line code per function leaving the cache between calls of different "
+        "functions, where the timings alone run one function over many states — and the "
+        "load of the moment, which inflates CPU time too (the same C loop measured 31.8 µs "
+        "per sample at load 7–8 before this run)")
 
 
 def main(argv=None) -> int:
