@@ -422,7 +422,8 @@ def _pieces_text(r: dict) -> str:
         "straight-line code per function leaving the cache between calls of different "
         "functions, where the timings alone run one function over many states — and the "
         "load of the moment, which inflates CPU time too (the same C loop measured 31.8 µs "
-        "per sample at load 7–8 before this run)")
+        "per sample, median of 5 runs of 10 000 samples, in an earlier run at load ~12; "
+        "not explained further)")
 
 
 def main(argv=None) -> int:
