@@ -26,6 +26,7 @@ from ..numerics.codegen import (
     compile_function,
     compile_libraries,
     compiler,
+    library_path,
 )
 
 __all__ = ["guarded_rhs", "compiled_plant", "plant_library", "library_parts", "sim_outputs",
@@ -204,13 +205,14 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
     key = ("compiled_plant", str(cache_dir), cflags(flags), tuple(functions), layout)
     if key in cache:
         return _with_physical_of(cache[key], plant)
-    new, extra = {}, {}
+    new, extra, libraries = {}, {}, {}
     if layout == "library" and set(functions) == {"rhs", "inverse", "outputs"}:
         lib = compile_libraries(plant_library(plant), cache_dir, flags=flags)
         if lib is None:
             return plant  # no compiler, or the build failed (warned): the interpreted plant
         new = {"rhs": lib["aris_rhs"], "inverse": lib["aris_inverse"],
                "outputs": lib["aris_outputs"]}
+        libraries = {k: lib.paths[f"aris_{k}"] for k in new}
         extra["_guarded_rhs"] = lib[f"aris_sim_rhs_{plant.n_act}"]
         extra["_sim_outputs"] = lib[f"aris_sim_outputs_{plant.n_act}"]
         functions = ()
@@ -222,8 +224,10 @@ def compiled_plant(plant: ArisPlant, cache_dir=None, *, flags=None,
                 return plant  # no compiler: the interpreted plant, asked again next time
             continue  # this one failed to build (warned): keep it interpreted
         new[name] = fc
+        libraries[name] = library_path(f, cache_dir, jacobian=False, flags=flags)
     info = {k: v for k, v in plant.info.items() if not k.startswith("_")}
     info["compiled"] = tuple(new)
+    info["_libraries"] = {k: str(v) for k, v in libraries.items()}  # name → its library
     info.update(extra)
     copy = replace(plant, **new, info=info, physical=None)
     cache[key] = copy

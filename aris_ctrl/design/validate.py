@@ -250,7 +250,6 @@ class NonlinearLoop:
         compiled = self.plant.info.get("compiled") or ()
         if "rhs" not in compiled or "outputs" not in compiled:
             return None
-        from ..numerics.codegen import library_path
         from ..numerics.stepper import compile_run
 
         ny = len(self.dp.measurement_names)
@@ -273,8 +272,8 @@ class NonlinearLoop:
                                     P, h, wc, kf, int(substeps), kinematics=kin)
             step = ca.Function(f"aris_zoh_{nk}_{ny}_{n}_{substeps}", [z, u, p],
                                [z_next, rec], ["z", "u", "p"], ["z_next", "record"])
-            link = [library_path(getattr(self.source_plant, name), jacobian=False)
-                    for name in ("rhs", "outputs")] + kin_lib
+            libraries = self.plant.info["_libraries"]
+            link = list(dict.fromkeys(libraries[k] for k in ("rhs", "outputs"))) + kin_lib
             cache[shape] = compile_run(step, link=link)
         return cache[shape]
 

@@ -245,6 +245,16 @@ def compile_library(functions, name: str, cache_dir=None, *, flags=None,
     return compile_libraries({name: functions}, cache_dir, flags=flags, verbose=verbose)
 
 
+class LoadedLibraries(dict):
+    """Function name → compiled Function (what :func:`compile_libraries` returns), with
+    ``paths``: function name → the shared library it was loaded from (to link other C
+    against, :func:`aris_ctrl.numerics.stepper.compile_run`)."""
+
+    def __init__(self, functions: dict, *, paths: dict):
+        super().__init__(functions)
+        self.paths = dict(paths)
+
+
 def compile_libraries(groups: dict, cache_dir=None, *, flags=None,
                       verbose: bool = False) -> dict | None:
     """:func:`compile_library` for several libraries at once (name → functions): the C is
@@ -253,9 +263,10 @@ def compile_libraries(groups: dict, cache_dir=None, *, flags=None,
 
     Returns
     -------
-    dict or None
-        Function name → compiled Function, over every library; None (with a
-        :class:`CompileWarning`) when there is no compiler or a build or load fails.
+    LoadedLibraries or None
+        Function name → compiled Function, over every library (``.paths``: name → its
+        library); None (with a :class:`CompileWarning`) when there is no compiler or a
+        build or load fails.
     """
     groups = {name: list(fs) for name, fs in groups.items()}
     names = [f.name() for fs in groups.values() for f in fs]
@@ -265,7 +276,10 @@ def compile_libraries(groups: dict, cache_dir=None, *, flags=None,
     if libs is None:
         return None
     out = {f.name(): _load(f, libs[name], False) for name, fs in groups.items() for f in fs}
-    return None if any(out[f.name()] is f for fs in groups.values() for f in fs) else out
+    if any(out[f.name()] is f for fs in groups.values() for f in fs):
+        return None
+    return LoadedLibraries(out, paths={f.name(): libs[name] for name, fs in groups.items()
+                                       for f in fs})
 
 
 def _library(functions, name: str, cache_dir, flags, jac: bool, verbose: bool) -> Path | None:
@@ -289,13 +303,7 @@ def _libraries(groups: dict, cache_dir, flags, jac: bool, verbose: bool) -> dict
     flags = cflags(flags)
     cache = trusted_root(cache_dir) if cache_dir else trusted_root(
         default_cache_dir().parent, default_cache_dir().name)
-    libs = {}
-    for name, functions in groups.items():
-        lib = cache / f"{_c_name(name)}_{_key(functions, cc, flags, jac)[:20]}.so"
-        reason = _refusal(lib, cache)
-        if reason:  # never loaded, never removed (it may not be ours): rebuilt privately
-            lib = refuse(reason, f"the compiled library {lib}") / "codegen" / lib.name
-        libs[name] = lib
+    libs = _library_paths(groups, cache, cc, flags, jac)
     todo = sorted((lib, name) for name, lib in libs.items() if not _verified(lib))
     if todo:
         try:
@@ -309,6 +317,20 @@ def _libraries(groups: dict, cache_dir, flags, jac: bool, verbose: bool) -> dict
             warnings.warn(f"compiling {names!r} failed ({exc}); using the interpreted "
                           f"function", CompileWarning, stacklevel=4)
             return None
+    return libs
+
+
+def _library_paths(groups: dict, cache: Path, cc: str, flags, jac: bool) -> dict:
+    """Where each library of ``groups`` (name → functions) is, or is to be, built: in the
+    trusted cache ``cache`` under its key, or in a private folder when the cache's entry
+    could have been written by others (never loaded, never removed: rebuilt privately)."""
+    libs = {}
+    for name, functions in groups.items():
+        lib = cache / f"{_c_name(name)}_{_key(functions, cc, flags, jac)[:20]}.so"
+        reason = _refusal(lib, cache)
+        if reason:
+            lib = refuse(reason, f"the compiled library {lib}") / "codegen" / lib.name
+        libs[name] = lib
     return libs
 
 
