@@ -41,3 +41,60 @@ def test_highpass_key_is_checked(tmp_path):
     with pytest.raises(DesignFileError) as e:
         load_design(f)
     assert e.value.table == "disturbance" and e.value.key == "stator_highpass_hz"
+
+
+def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant,
+                                                                   nominal_model):
+    """With ``stator_highpass_floor`` r the stator's level is the flat one times
+    (s + r ω_h)/(s + ω_h): r at DC, −3 dB… at the corner, 1 far above.  In an LQG design the
+    Kalman filter rebuilds the stator's velocity by integrating the measured stator
+    acceleration with a leak (≈ r ω_h): the pure high-pass, r = 0, leaves the LQG controller
+    six poles at ≈ 0 (a closed-loop pole the requirements reject); the floor removes them."""
+    from aris_ctrl.analysis.linearize import linearize
+    from aris_ctrl.design import synthesis as syn
+
+    G = linearize(nominal_plant, stiffness=0.001, dist_point=(0.0, 0.0, 0.0))
+    flat = build_design_plant(G, nominal_model)
+    f_h, r = 0.05, 0.1
+    wh = 2 * np.pi * f_h
+    floor = build_design_plant(G, nominal_model, disturbance=DisturbanceData(
+        stator_highpass_hz=f_h, stator_highpass_floor=r))
+    for f in (1e-5, 0.05, 50.0):
+        s = 2j * np.pi * f
+        Hf = flat.P.frequency_response([2 * np.pi * f]).frdata[:, :, 0]
+        Hr = floor.P.frequency_response([2 * np.pi * f]).frdata[:, :, 0]
+        np.testing.assert_allclose(Hr[:6, :6], Hf[:6, :6] * (s + r * wh) / (s + wh),
+                                   rtol=1e-6, atol=1e-9 * np.abs(Hf[:6, :6]).max())
+    # on lqr_default's own design data (its noises, weights, the low joint stiffness)
+    import dataclasses
+
+    from aris_ctrl.design.spec import design_model, design_plant
+
+    from aris_ctrl.mechanics.plant_cache import load_or_build
+
+    spec = load_design(designs_dir() / "lqr_default.toml")
+    model = design_model(spec)
+    G_low = linearize(load_or_build(model),
+                      stiffness=np.concatenate([lk.stiffness for lk in model.linkages]),
+                      damping=np.concatenate([lk.damping for lk in model.linkages]),
+                      dist_point=(0.0, 0.0, 0.0))
+
+    def integrators(rr):  # the LQG controller's poles at ≈ 0 (|λ| < 1e-3 ω_h)
+        d = dataclasses.replace(spec.disturbance, stator_highpass_hz=f_h,
+                                stator_highpass_floor=rr)
+        dp = design_plant(dataclasses.replace(spec, disturbance=d), G_low, model)
+        ev = np.linalg.eigvals(syn.lqg(dp, **{"ltr_q": spec.synthesis["ltr_q"]}).controller.A)
+        return int(np.sum(np.abs(ev) < 1e-3 * wh))
+    assert integrators(0.0) == 6  # one leak-free integrator per stator axis
+    assert integrators(r) == 0
+
+
+def test_highpass_floor_key_is_checked(tmp_path):
+    text = (designs_dir() / "hinf_default.toml").read_text()
+    text = text.replace('model = "../models/', f'model = "{designs_dir().parent}/models/', 1)
+    f = tmp_path / "d.toml"
+    f.write_text(text.replace("direct_torque = 1e-3", "direct_torque = 1e-3\n"
+                              "stator_highpass_hz = 0.05\nstator_highpass_floor = 1.0", 1))
+    with pytest.raises(DesignFileError) as e:
+        load_design(f)
+    assert e.value.table == "disturbance" and e.value.key == "stator_highpass_floor"

@@ -169,6 +169,16 @@ class DisturbanceData:
         at frequencies where that costs effort and rattle but isolates nothing — the optimum
         then cancels the umbilicals' stiffness instead (the pass-through trap).  0: flat
         (the default; older design files are unchanged).
+    stator_highpass_floor : float
+        r, 0 ≤ r < 1: the high-pass keeps a floor, ``(s + r ω_h)/(s + ω_h)`` — the level
+        is ``r`` times the design level at DC and the design level above ω_h (0: the pure
+        high-pass).  It matters to an estimator (LQG): the stator's velocity, the integral
+        of its acceleration, is a state of the design plant that the Kalman filter
+        reconstructs from the accelerometers and the gaps; with the pure high-pass the
+        filter integrates the measured stator acceleration without leak and the loop has a
+        pole at ≈ 0, with the floor the leak is ``r ω_h`` (the filter's pole for that state
+        is at ``−r ω_h`` 1/s when the stator's acceleration is measured much better than
+        it is expected, as here).
     """
 
     stator_acceleration: float = 1000.0 * MICRO_G
@@ -176,6 +186,7 @@ class DisturbanceData:
     direct_force: float = 1e-3
     direct_torque: float = 1e-3
     stator_highpass_hz: float = 0.0
+    stator_highpass_floor: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -616,11 +627,16 @@ def _disturbance_inputs(lev: DisturbanceData):
     f_scale = np.array([lev.direct_force] * 3 + [lev.direct_torque] * 3)
     w_st = [f"w_{s}" for s in _STATOR]
     w_dir = [f"w_{s}" for s in _DIRECT]
-    if lev.stator_highpass_hz > 0:  # a_s = level · s/(s + ω_h) · w_as = level (1 − ω_h/(s + ω_h))
+    if lev.stator_highpass_hz > 0:
+        # a_s = level · (s + r ω_h)/(s + ω_h) · w_as = level (1 − (1 − r) ω_h/(s + ω_h)) w_as
         wh = 2 * math.pi * lev.stator_highpass_hz
+        r = lev.stator_highpass_floor
+        if not 0 <= r < 1:
+            raise ArisError(f"stator_highpass_floor must be in [0, 1), got {r!r}")
         Z = np.zeros((6, 6))
         dist = ct.ss(-wh * np.eye(6), np.hstack([np.eye(6), Z]),
-                     np.vstack([-wh * np.diag(d_scale), Z]), np.diag(np.r_[d_scale, f_scale]),
+                     np.vstack([-(1 - r) * wh * np.diag(d_scale), Z]),
+                     np.diag(np.r_[d_scale, f_scale]),
                      inputs=w_st + w_dir, outputs=list(_STATOR) + list(_DIRECT),
                      states=[f"hp_{s}" for s in _STATOR], name="disturbance")
     else:

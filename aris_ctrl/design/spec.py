@@ -19,7 +19,8 @@ Schema (every table and key; anything else is rejected with a
 ``[disturbance]`` ``stator_acceleration_ug`` (µg/√Hz), ``stator_angular_acceleration``
                   (rad/s² per √Hz), ``direct_force`` (lbf/√Hz), ``direct_torque`` (lbf·ft/√Hz),
                   ``stator_highpass_hz`` (Hz; > 0: the stator's design level rolls off below
-                  it, first order; default 0, flat).
+                  it, first order; default 0, flat), ``stator_highpass_floor`` (0 ≤ r < 1:
+                  the level at DC, × the design level; default 0).
 ``[weights.acceleration]`` ``dc_gain``, ``hf_gain``, ``zero_hz``, ``order``, ``rolloff_hz``,
                   ``rolloff_order`` (see :class:`aris_ctrl.design.plant.Weights`).
 ``[weights.rattle]`` ``corner_hz``.
@@ -54,7 +55,10 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   (true: the corners of ``[uncertainty] vertices``), ``samples`` (quasi-random
                   samples of the set, default 0), ``mu`` (the structured singular value),
                   ``mu_points``, ``margin_points`` (frequencies), ``continuous`` (also the
-                  continuous loop's nominal margins).
+                  continuous loop's nominal margins), ``nonlinear`` (default true: the
+                  broadband run on the nonlinear plant at the worst member found, judged by
+                  the ISS requirement, rattle space and coil force; runs with the nonlinear
+                  validation, so ``--no-validate`` skips it too).
 """
 
 from __future__ import annotations
@@ -115,6 +119,11 @@ class RobustnessSpec:
         Frequencies of the nominal disk margins (1e-4 Hz to Nyquist, refined at the minimum).
     continuous : bool
         Also the continuous loop's nominal margins (the requirements judge the sampled one).
+    nonlinear : bool
+        The broadband run on the nonlinear plant at the worst member of the sampled set
+        (:func:`aris_ctrl.design.worst_case.nonlinear_worst_case`: the ⅓-octave ISS
+        requirement, rattle space, coil force, no full extension), when the job also runs
+        its nonlinear validation (one more broadband run of ``[validation] duration_s``).
     """
 
     enabled: bool = True
@@ -124,6 +133,7 @@ class RobustnessSpec:
     mu_points: int = 8
     margin_points: int = 60
     continuous: bool = False
+    nonlinear: bool = True
 
 
 @dataclass(frozen=True)
@@ -279,7 +289,8 @@ def _sensors(rd: _Reader) -> SensorData:
 def _disturbance(rd: _Reader) -> DisturbanceData:
     """``[disturbance]``: the disturbance levels (defaults: :class:`DisturbanceData`)."""
     t = rd.section("disturbance", {"stator_acceleration_ug", "stator_angular_acceleration",
-                                 "direct_force", "direct_torque", "stator_highpass_hz"})
+                                 "direct_force", "direct_torque", "stator_highpass_hz",
+                                 "stator_highpass_floor"})
     dd = DisturbanceData()
     return DisturbanceData(
         stator_acceleration=MICRO_G * rd.number(t, "disturbance", "stator_acceleration_ug",
@@ -292,7 +303,15 @@ def _disturbance(rd: _Reader) -> DisturbanceData:
         direct_torque=rd.number(t, "disturbance", "direct_torque", dd.direct_torque,
                                 positive=True),
         stator_highpass_hz=rd.number(t, "disturbance", "stator_highpass_hz",
-                                     dd.stator_highpass_hz, nonneg=True))
+                                     dd.stator_highpass_hz, nonneg=True),
+        stator_highpass_floor=_floor(rd, t, dd.stator_highpass_floor))
+
+
+def _floor(rd: _Reader, t: dict, default: float) -> float:
+    r = rd.number(t, "disturbance", "stator_highpass_floor", default, nonneg=True)
+    if r >= 1:
+        rd.fail("disturbance", "stator_highpass_floor", f"a number in [0, 1), got {r!r}")
+    return r
 
 
 def _weights(rd: _Reader) -> Weights:
@@ -415,7 +434,7 @@ def _robustness(rd: _Reader) -> RobustnessSpec:
     """``[robustness]``: the design job's robust-analysis step (defaults:
     :class:`RobustnessSpec`)."""
     t = rd.section("robustness", {"enabled", "vertices", "samples", "mu", "mu_points",
-                                  "margin_points", "continuous"})
+                                  "margin_points", "continuous", "nonlinear"})
     d = RobustnessSpec()
     out = RobustnessSpec(
         enabled=rd.boolean(t, "robustness", "enabled", d.enabled),
@@ -427,7 +446,8 @@ def _robustness(rd: _Reader) -> RobustnessSpec:
                                 integer=True)),
         margin_points=int(rd.number(t, "robustness", "margin_points", d.margin_points,
                                     positive=True, integer=True)),
-        continuous=rd.boolean(t, "robustness", "continuous", d.continuous))
+        continuous=rd.boolean(t, "robustness", "continuous", d.continuous),
+        nonlinear=rd.boolean(t, "robustness", "nonlinear", d.nonlinear))
     if out.margin_points < 10:
         rd.fail("robustness", "margin_points", "an integer ≥ 10 (frequencies)")
     if out.mu_points < 2:

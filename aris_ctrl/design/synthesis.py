@@ -226,14 +226,16 @@ def lqg(dp: DesignPlant, ltr_q: float = 0.0) -> SynthesisResult:
     sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # same closed loops, well-scaled data
     A, B1, B2, C1, C2, D11, D12, D21, D22 = sp.blocks()
     Q, R, N = C1.T @ C1, D12.T @ D12, C1.T @ D12
+    solvers = []
     try:
-        K, S, _ = ct.lqr(A, B2, Q, R, N)
+        K, S, _ = _riccati(ct.lqr, solvers, A, B2, Q, R, N)
         Bn = recovery_noise(B1, B2, ltr_q)  # B1, or [B1, q B2] (loop transfer recovery)
         cross = Bn @ np.vstack([D21.T, np.zeros((Bn.shape[1] - B1.shape[1], D21.shape[0]))])
         if np.abs(cross).max() <= 1e-14 * max(1.0, np.abs(B1).max()):
-            L, Pf, _ = ct.lqe(A, Bn, C2, np.eye(Bn.shape[1]), D21 @ D21.T)
+            L, Pf, _ = _riccati(ct.lqe, solvers, A, Bn, C2, np.eye(Bn.shape[1]),
+                                D21 @ D21.T)
         else:  # correlated process and measurement noise: the filter Riccati equation
-            Pf, _, G = ct.care(A.T, C2.T, Bn @ Bn.T, D21 @ D21.T, cross)
+            Pf, _, G = _riccati(ct.care, solvers, A.T, C2.T, Bn @ Bn.T, D21 @ D21.T, cross)
             L = G.T
     except Exception as exc:  # noqa: BLE001
         raise SynthesisError(f"lqg: {exc}", status=str(exc), method="lqg") from exc
@@ -241,11 +243,32 @@ def lqg(dp: DesignPlant, ltr_q: float = 0.0) -> SynthesisResult:
     Kc = sp.controller(ct.ss(Ak, L, -K, np.zeros((dp.ncon, dp.nmeas))))
     cost = float(np.sqrt(max(np.trace(B1.T @ S @ B1) + np.trace(R @ K @ Pf @ K.T), 0.0)))
     res = _finish(dp, "lqg", Kc, cost, t0,
-                  {"solver": "control.lqr + control.lqe", "status": "ok", "ltr_q": ltr_q},
+                  {"solver": "control.lqr + control.lqe", "status": "ok", "ltr_q": ltr_q,
+                   "riccati": solvers},
                   "2")
     if ltr_q > 0:  # the filter's covariance is the fictitious noise's: report the achieved
         res.gamma = res.h2
     return res
+
+
+def _riccati(solve, used: list, *args):
+    """``solve(*args)`` (:func:`control.lqr`, :func:`control.lqe` or :func:`control.care`)
+    with slycot, and with SciPy's ``solve_continuous_are`` (``method="scipy"``) where slycot
+    declines with "the computed solution may be inaccurate" (its condition estimate;
+    here: a design plant whose Hamiltonian has eigenvalues close to the imaginary axis —
+    slow exogenous models such as a stator high-pass with a small floor).  The SciPy
+    solution is checked by the caller's closed loop like any other (the job recomputes the
+    achieved norm and the margins).  ``used`` collects which solver answered."""
+    try:
+        out = solve(*args)
+        used.append("slycot")
+        return out
+    except Exception as exc:  # noqa: BLE001
+        if "inaccurate" not in str(exc):
+            raise
+    out = solve(*args, method="scipy")
+    used.append("scipy")
+    return out
 
 
 def h2(dp: DesignPlant) -> SynthesisResult:
