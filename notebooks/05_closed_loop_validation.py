@@ -24,8 +24,8 @@
 # `aris-design design designs/lqr_default.toml` does all of this (five frequencies, six
 # axes, 60 s of broadband); here a shorter version, step by step.  (This notebook used the
 # H∞ design until it became a loop-shaping design with wide margins over the uncertainty box,
-# which gives up the 10-Hz roll target — −53 dB, see the design file; the LQG design meets
-# the nominal targets this notebook asserts.)
+# which gives up the 10-Hz roll target — −53 dB, see the design file; the retuned LQG design
+# gives it up too, −49 dB, for the same reason: the delay over the uncertainty box.)
 
 # %%
 import tempfile
@@ -100,7 +100,9 @@ axs[0, 0].legend()
 fig.suptitle("stator → flotor acceleration (dB)")
 lin_at = 20 * np.log10(dp.transmissibility(Kc, freqs))
 print("nonlinear − linear (dB):\n", np.round(meas - lin_at, 2))
-assert np.all(meas[1] < -20) and np.all(meas[3] < -60)
+# (10 Hz: the retuned LQG keeps its crossover near 20 Hz to survive two extra samples of
+# delay over the uncertainty box, so roll is about −49 dB there, not −60: see the design file.)
+assert np.all(meas[1] < -20) and np.all(meas[3] < -45)
 
 # %% [markdown]
 # ## 3. Broadband: ISS-like stator, sensor noise, sampled controller

@@ -140,7 +140,7 @@ BAD = [  # (replace this, with that) in lqr_default.toml → the table and key n
     ("force_per_ampere = 0.5", "force_per_ampere = 'half'", "force_per_ampere"),
     ("bandwidth_hz = 300.0", "bandwidth_hz = 0.0", "bandwidth_hz"),
     ("order = 1                 #", "order = 1.5               #", "order"),
-    ("dc_gain = 0.5", "dc_gain = 5000.0", "dc_gain"),
+    ("dc_gain = 1.0", "dc_gain = 5000.0", "dc_gain"),
     ("rotation = 0.1", "rotation = -0.1", "rotation"),
     ("rattle_space = 0.04", "rattle_space = 0", "rattle_space"),
     ("frequencies_hz = [0.01, 0.1, 1.0, 10.0, 100.0]", "frequencies_hz = []", "frequencies_hz"),

@@ -14,8 +14,9 @@ sample_rate_hz = 1000.0
 """
 
 
-@pytest.mark.parametrize("name", ["lqr_default", "hinf_default"])
-def test_shipped_designs_load(name):
+@pytest.mark.parametrize("name, hf_gain, effort_corner_hz", [("lqr_default", 100.0, 3.0),
+                                                             ("hinf_default", 1000.0, 8.0)])
+def test_shipped_designs_load(name, hf_gain, effort_corner_hz):
     spec = load_design(designs_dir() / f"{name}.toml")
     assert spec.name == name and spec.method in METHODS
     assert spec.stiffness == "low" and spec.umbilicals
@@ -23,7 +24,7 @@ def test_shipped_designs_load(name):
     assert spec.model is not None and spec.model.is_file()
     assert len(spec.sha256) == 64
     w = spec.weights
-    assert w.accel_hf_gain == 1000.0 and w.effort_corner_hz == 8.0
+    assert w.accel_hf_gain == hf_gain and w.effort_corner_hz == effort_corner_hz
 
 
 def test_defaults(tmp_path):

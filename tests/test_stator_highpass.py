@@ -48,8 +48,9 @@ def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant
     """With ``stator_highpass_floor`` r the stator's level is the flat one times
     (s + r ω_h)/(s + ω_h): r at DC, −3 dB… at the corner, 1 far above.  In an LQG design the
     Kalman filter rebuilds the stator's velocity by integrating the measured stator
-    acceleration with a leak (≈ r ω_h): the pure high-pass, r = 0, leaves the LQG controller
-    six poles at ≈ 0 (a closed-loop pole the requirements reject); the floor removes them."""
+    acceleration with a leak: on lqr_default's data (its stator level is ~100× its
+    accelerometers' noise) the controller's six slowest poles are at −r ω_h, and the pure
+    high-pass, r = 0, leaves them at ≈ 0 (a closed-loop pole the requirements reject)."""
     from aris_ctrl.analysis.linearize import linearize
     from aris_ctrl.design import synthesis as syn
 
@@ -69,7 +70,6 @@ def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant
     import dataclasses
 
     from aris_ctrl.design.spec import design_model, design_plant
-
     from aris_ctrl.mechanics.plant_cache import load_or_build
 
     spec = load_design(designs_dir() / "lqr_default.toml")
@@ -79,14 +79,18 @@ def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant
                       damping=np.concatenate([lk.damping for lk in model.linkages]),
                       dist_point=(0.0, 0.0, 0.0))
 
-    def integrators(rr):  # the LQG controller's poles at ≈ 0 (|λ| < 1e-3 ω_h)
-        d = dataclasses.replace(spec.disturbance, stator_highpass_hz=f_h,
+    def slowest(fh, rr):  # the LQG controller's seven slowest poles, |λ| (1/s)
+        d = dataclasses.replace(spec.disturbance, stator_highpass_hz=fh,
                                 stator_highpass_floor=rr)
         dp = design_plant(dataclasses.replace(spec, disturbance=d), G_low, model)
-        ev = np.linalg.eigvals(syn.lqg(dp, **{"ltr_q": spec.synthesis["ltr_q"]}).controller.A)
-        return int(np.sum(np.abs(ev) < 1e-3 * wh))
-    assert integrators(0.0) == 6  # one leak-free integrator per stator axis
-    assert integrators(r) == 0
+        ev = np.linalg.eigvals(syn.lqg(dp, ltr_q=spec.synthesis["ltr_q"]).controller.A)
+        return np.sort(np.abs(ev))[:7]
+    for fh, rr in ((0.01, 0.5), (0.05, 0.1)):  # the shipped corner and floor, and another
+        w = 2 * np.pi * fh
+        lam = slowest(fh, rr)
+        np.testing.assert_allclose(lam[:6], rr * w, rtol=0.03)  # one leak per stator axis
+        assert lam[6] > 1.5 * rr * w
+        assert slowest(fh, 0.0)[:6].max() < 0.02 * w  # the pure high-pass: ≈ 0
 
 
 def test_highpass_floor_key_is_checked(tmp_path):

@@ -121,7 +121,9 @@ def test_run_design_writes_gain_files_once(nominal_plant, tmp_path):
     fom = rep.figures_of_merit()
     assert fom["norm"] == pytest.approx(fom["gamma_claimed"], rel=1e-5)
     T = np.array(fom["transmissibility_linear_db"]["discrete"])
-    assert T.shape == (5, 6) and np.all(T[1] < -20) and np.all(T[3] < -60)
+    # 0.1 Hz: −20 dB on every axis; 10 Hz: the retuned LQG gives the −60-dB target up for a
+    # ~20-Hz crossover that survives 2 extra samples of delay (its design file: roll −48.9)
+    assert T.shape == (5, 6) and np.all(T[1] < -20) and np.all(T[3] < -45)
     with pytest.raises(GainFileExistsError):
         run_design(designs_dir() / "lqr_default.toml", tmp_path, validate=False,
                    plant=nominal_plant, robustness=False)
