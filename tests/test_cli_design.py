@@ -124,6 +124,22 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     merits = json.loads((report / "merits.json").read_text())
     nl = merits["validation"]["nonlinear_db"]["continuous"]
     assert len(nl) == 1 and max(nl[0]) < -20
+    # the robust step's broadband run on the nonlinear plant at the worst member ([robustness]
+    # nonlinear, on by default): with the nominal member alone it is the validation's own
+    # broadband run (same plant, controller, spectrum and seed), so its ⅓-octave verdict is
+    # the ISS requirement's; its four verdicts are requirements (exit code, report, gain file)
+    worst = merits["robustness"]["nonlinear"]
+    assert worst["member"] == {"kind": "nominal", "index": 0}
+    assert worst["duration_s"] == pytest.approx(2.0, abs=2e-3)
+    assert worst["requirement"]["worst_margin_db"] == pytest.approx(
+        merits["requirement"]["worst_margin_db"], abs=1e-6)
+    nl_rows = {r["key"]: r for r in rows if r["where"] == "nonlinear"}
+    assert set(nl_rows) == {"nonlinear_iss", "nonlinear_rattle", "nonlinear_force",
+                            "nonlinear_extension"}
+    assert nl_rows["nonlinear_iss"]["value"] == worst["requirement"]["worst_margin_db"]
+    assert nl_rows["nonlinear_iss"]["passed"] == worst["requirement"]["passed"]
+    assert nl_rows["nonlinear_rattle"]["passed"] == (worst["margins"]["rattle_margin"] >= 0)
+    assert "The nonlinear plant at the worst member" in summary
     # the gain file records the optimum sb10ad's bisection found beside the claim (at the
     # design's suboptimality 1.2, or sb10ad's documented 10 % steps above it) and the
     # achieved norm, which is never below the optimum
@@ -131,6 +147,7 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     ratio = prov["gamma_claimed"] / prov["gamma_optimal"]
     assert any(ratio == pytest.approx(1.2 * 1.1 ** j, rel=1e-9) for j in range(6))
     assert prov["hinf_achieved"] >= prov["gamma_optimal"]
+    assert prov["robustness"]["nonlinear"]["requirement"] == worst["requirement"]
 
 
 BAD = [  # (replace this, with that) in lqr_default.toml → the table and key named
@@ -149,6 +166,7 @@ BAD = [  # (replace this, with that) in lqr_default.toml → the table and key n
     ("[limits]", "[robustness]\nmargin_points = 3\n[limits]", "margin_points"),
     ("[limits]", "[robustness]\nsamples = -2\n[limits]", "samples"),
     ("[limits]", "[robustness]\nvertices = 3\n[limits]", "vertices"),
+    ("[limits]", "[robustness]\nnonlinear = 'yes'\n[limits]", "nonlinear"),
 ]
 
 

@@ -101,3 +101,45 @@ def test_report_has_the_robustness_section_and_same_bytes_under_source_date_epoc
     assert row["value"] == a_in and row["passed"] == (a_in >= 0.5)
     prov = json.loads(next(p for p in rep.files if p.suffix == ".json").read_text())
     assert prov["provenance"]["robustness"]["requirements"] == rob["requirements"]
+
+
+def test_report_from_the_gain_file_redraws_the_robustness_section(job, tmp_path, monkeypatch):
+    """``aris-design report NAME.json`` from the gain file alone: the robustness section is
+    the design job's own, line for line (margins, the worst cases and their parameter
+    vectors, μ, the requirements), and the disk-margin and μ plots are redrawn from the
+    curves the gain file keeps — which are the analysis's own numbers — to the same bytes."""
+    from aris_ctrl.cli import main
+    from aris_ctrl.report.report import write_report
+
+    _, rep = job
+    gain = next(p for p in rep.files if p.suffix == ".json")
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    ref = write_report(rep, tmp_path / "ref")
+    again = tmp_path / "again"
+    assert main(["report", str(gain), "--out", str(again)]) == 0
+
+    def section(folder):
+        text = (folder / "summary.md").read_text()
+        i = text.index("## Robustness (issue 13)")
+        return text[i:text.index("\n## ", i + 1)]
+    assert "### Nominal margins" in section(again) and "### μ" in section(again)
+    assert section(again) == section(ref)
+    for name in ("disk_margin.png", "mu.png"):
+        assert (again / name).read_bytes() == (ref / name).read_bytes(), name
+        assert f"![{name}]({name})" in (again / "summary.md").read_text()
+    curves = json.loads(gain.read_text())["provenance"]["robustness"]["curves"]
+    rob = rep.robustness
+    mine = rob["margins"]["sampled"]["curves"]
+    assert np.array(curves["margins"]["sampled"]["input_alpha"], float) == pytest.approx(
+        np.asarray(mine["input_alpha"], float))
+    assert np.array(curves["mu"]["mu_rs"], float) == pytest.approx(
+        np.asarray(rob["mu"]["mu_rs"], float))
+    assert max(curves["mu"]["mu_rs"]) == pytest.approx(rob["mu"]["rs_peak"])
+    merits = json.loads((again / "merits.json").read_text())
+    assert merits["robustness"]["requirements"] == json.loads(
+        (ref / "merits.json").read_text())["robustness"]["requirements"]
+    assert "curves" not in merits["robustness"]
+    # without --force an existing folder is kept: exit 2, nothing rewritten
+    before = (again / "summary.md").read_bytes()
+    assert main(["report", str(gain), "--out", str(again)]) == 2
+    assert (again / "summary.md").read_bytes() == before

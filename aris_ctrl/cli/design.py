@@ -106,7 +106,8 @@ def _run_job(design, out_dir, force, validate, quiet, stator=None, robustness=No
     n_val = (2 + 6 * len(spec.validation.frequencies_hz)) if do_val else 0
     rs = spec.robustness
     do_rob = rs.enabled if robustness is None else robustness
-    n_rob = analysis_steps(spec, rs.samples, rs.vertices, rs.mu, rs.continuous) if do_rob else 0
+    n_rob = analysis_steps(spec, rs.samples, rs.vertices, rs.mu, rs.continuous,
+                           rs.nonlinear and do_val) if do_rob else 0
     prog = Progress(quiet, 2 + n_val + n_rob)
     t0 = time.perf_counter()
 
@@ -220,7 +221,7 @@ def run_validate_cmd(args) -> int:
 
 
 def run_report_cmd(args) -> int:
-    from ..report.report import ReportExistsError, summary_markdown
+    from ..report.report import ReportExistsError, write_provenance_report
 
     path = Path(args.gains)
     try:
@@ -229,18 +230,14 @@ def run_report_cmd(args) -> int:
         error(f"{path}: not a readable gain file ({exc})")
         return EXIT_BAD_INPUT
     prov = prov.get("provenance", prov)
-    merits = {"name": prov.get("design", path.stem), "method": prov.get("method"),
-              "gamma_claimed": prov.get("gamma_claimed"), "norm": prov.get("norm_achieved"),
-              "norm_type": prov.get("norm_type"), "margins": prov.get("margins", {}),
-              "transmissibility_linear_db": prov["transmissibility_linear_db"],
-              "validation": prov.get("validation"), "requirement": prov.get("requirement"),
-              "files": [str(path)]}
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        error(str(ReportExistsError(f"{out} exists (use --force to overwrite)")))
+    if not isinstance(prov, dict) or "transmissibility_linear_db" not in prov:
+        error(f"argument NAME.json: {path}: not a gain file of aris-design design (no "
+              "provenance)")
         return EXIT_BAD_INPUT
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "merits.json").write_text(json.dumps(merits, indent=1))
-    (out / "summary.md").write_text(summary_markdown(merits, []))
+    try:
+        out = write_provenance_report(prov, path, args.out, force=args.force)
+    except ReportExistsError as exc:
+        error(str(exc))
+        return EXIT_BAD_INPUT
     print(f"wrote {out}/summary.md")
     return EXIT_OK

@@ -71,7 +71,7 @@ class _Progress:
 
 
 def analyse(spec, Kd, *, n_samples=None, vertices=True, mu_points=40, margin_points=300,
-            progress=None, plant=None) -> dict:
+            progress=None, plant=None, nonlinear=False) -> dict:
     """The whole analysis of one design from its sampled physical controller ``Kd`` (a gain
     file's): :func:`aris_ctrl.design.robust_analysis.design_loop`, then
     :func:`~aris_ctrl.design.robust_analysis.robustness_analysis` (its dict, with the loop's
@@ -84,7 +84,7 @@ def analyse(spec, Kd, *, n_samples=None, vertices=True, mu_points=40, margin_poi
     res = robustness_analysis(spec, loop["dp"], loop["Kc"], loop["Kd"], model=loop["model"],
                               plant=loop["plant"], n_samples=n_samples, vertices=vertices,
                               mu_points=mu_points, margin_points=margin_points,
-                              progress=progress)
+                              nonlinear=nonlinear, progress=progress)
     res["times_s"]["model"] = t_model
     res["times_s"]["total"] += t_model
     return {**res, **loop}
@@ -134,18 +134,6 @@ def summary_markdown(res: dict, pngs=()) -> str:
 
     L = [f"# Robustness: {res['spec'].name}", ""]
     L += robustness_markdown(robustness_summary(res))
-    nl = res.get("nonlinear")
-    if nl:
-        req, m = nl["requirement"], nl["margins"]
-        L += ["## The nonlinear plant at the worst member", "",
-              f"{nl['member']['kind']} {nl['member']['index']} (worst {nl['metric']}); "
-              f"broadband run of {nl['duration_s']:.4g} s on "
-              f"{'the ISS-like spectrum' if nl['spectrum'] == 'iss' else nl['spectrum']}: "
-              f"worst ⅓-octave band margin {_fmt(req['worst_margin_db'], 3)} dB "
-              f"({'met' if req['passed'] else 'MISSED'}); largest gap "
-              f"{_fmt(m['max_gap_ft'], 4)} ft (rattle margin {_fmt(m['rattle_margin'], 3)}); "
-              f"largest coil force {_fmt(m['max_force_lbf'], 4)} lbf (force margin "
-              f"{_fmt(m['force_margin'], 3)}).", ""]
     L += ["## Times (s)", "", "```", json.dumps(_jsonable(res["times_s"]), indent=1), "```",
           ""]
     L += [f"![{p}]({p})" for p in pngs] + [""]
@@ -201,23 +189,14 @@ def run(args) -> int:
         error(f"argument {name}: {gains}: not a readable gain file ({exc})")
         return EXIT_BAD_INPUT
     from ..design.robust_analysis import analysis_steps
-    from ..design.uncertainty import UncertaintySet
 
     n = spec.uncertainty.samples if args.samples is None else args.samples
-    steps = analysis_steps(spec, n, not args.no_vertices)
-    prog = _Progress(args.quiet, steps + int(nonlinear))
+    prog = _Progress(args.quiet, analysis_steps(spec, n, not args.no_vertices,
+                                                nonlinear=nonlinear))
     try:
         res = analyse(spec, Kd, n_samples=n, vertices=not args.no_vertices,
                       mu_points=args.mu_points, margin_points=args.margin_points,
-                      progress=prog)
-        if nonlinear:
-            from ..design.worst_case import nonlinear_requirements, nonlinear_worst_case
-            res["nonlinear"] = nonlinear_worst_case(
-                spec, res["Kc"], res["Kd"], res["sampled"], model=res["model"],
-                plant=res["plant"], uset=UncertaintySet.from_spec(spec, res["model"]))
-            res["requirements"] += nonlinear_requirements(res["nonlinear"])
-            res["times_s"]["nonlinear"] = res["nonlinear"]["time_s"]
-            prog("nonlinear broadband run at the worst member")
+                      progress=prog, nonlinear=nonlinear)
     finally:
         prog.close()
     write(res, target, force=args.force)

@@ -4,8 +4,8 @@ Model → plant → linearization → design plant → synthesis (and the ``comp
 discretization and the sampled loop's stability → linear transmissibility and stability
 margins → the robust analysis and the requirements of issue 13 (:mod:`aris_ctrl.design.
 robust_analysis`: nominal disk and loop-at-a-time margins, the uncertainty set's vertices
-and samples, μ) → nonlinear validation and the ISS requirement → gain files
-(:mod:`aris_ctrl.io.gains`).
+and samples, μ, the nonlinear broadband run at the worst member) → nonlinear validation and
+the ISS requirement → gain files (:mod:`aris_ctrl.io.gains`).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from .plant import write_matrices
 from .spec import DesignSpec, design_model, design_plant, load_design
 
 __all__ = ["DesignReport", "run_design", "output_paths", "write_loop_files",
-           "robustness_summary"]
+           "robustness_summary", "robustness_curves"]
 
 
 @dataclass
@@ -129,7 +129,11 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
         :func:`~aris_ctrl.design.robust_analysis.analysis_steps` of them).
     robustness : bool, optional
         Override the design file's ``[robustness] enabled``: the robust analysis
-        (:class:`~aris_ctrl.design.spec.RobustnessSpec` says which members and grids).
+        (:class:`~aris_ctrl.design.spec.RobustnessSpec` says which members and grids), and,
+        when the nonlinear validation runs too and ``[robustness] nonlinear`` is true (the
+        default), the broadband run on the nonlinear plant at the worst member
+        (:func:`aris_ctrl.design.worst_case.nonlinear_worst_case`), whose verdicts join
+        the requirements (exit code, report, provenance).
 
     Returns
     -------
@@ -161,11 +165,13 @@ def run_design(design, out_dir=None, force: bool = False, validate: bool | None 
     report = DesignReport(spec=spec, design_plant=dp, result=res, controller=Kc,
                           controller_d=Kd, transmissibility=trans, margins=margins,
                           comparisons=comparisons, times=times)
+    do_validate = spec.validation.enabled if validate is None else validate
     if spec.robustness.enabled if robustness is None else robustness:
         t3 = time.perf_counter()
-        report.robustness = _robust(spec, dp, Kc, Kd_named, model, plant, progress)
+        report.robustness = _robust(spec, dp, Kc, Kd_named, model, plant, progress,
+                                    nonlinear=spec.robustness.nonlinear and do_validate)
         times["robustness"] = time.perf_counter() - t3
-    if spec.validation.enabled if validate is None else validate:
+    if do_validate:
         t2 = time.perf_counter()
         _validate(report, plant, model, progress)
         times["validation"] = time.perf_counter() - t2
@@ -237,8 +243,10 @@ def _transmissibility(spec: DesignSpec, dp, Kc, Kd) -> dict:
                                 ).tolist()}
 
 
-def _robust(spec: DesignSpec, dp, Kc, Kd, model, plant, progress) -> dict:
-    """The robust analysis as the design file's ``[robustness]`` asks for it."""
+def _robust(spec: DesignSpec, dp, Kc, Kd, model, plant, progress,
+            nonlinear: bool = False) -> dict:
+    """The robust analysis as the design file's ``[robustness]`` asks for it, with the
+    nonlinear broadband run at the worst member when ``nonlinear``."""
     from .robust_analysis import robustness_analysis
 
     rs = spec.robustness
@@ -249,7 +257,8 @@ def _robust(spec: DesignSpec, dp, Kc, Kd, model, plant, progress) -> dict:
     return robustness_analysis(spec, dp, Kc, Kd, model=model, plant=plant,
                                n_samples=rs.samples, vertices=rs.vertices, mu=rs.mu,
                                mu_points=rs.mu_points, margin_points=rs.margin_points,
-                               continuous=rs.continuous, progress=step)
+                               continuous=rs.continuous, nonlinear=nonlinear,
+                               progress=step)
 
 
 def robustness_summary(rob: dict) -> dict:
@@ -267,11 +276,32 @@ def robustness_summary(rob: dict) -> dict:
                        "vertices": sum(r["kind"] == "vertex" for r in S.records),
                        "samples": sum(r["kind"] == "sample" for r in S.records)},
            "uncertainty": rob["uncertainty"], "times_s": rob["times_s"]}
+    if rob.get("nonlinear") is not None:
+        out["nonlinear"] = rob["nonlinear"]
     if mu is not None:
         out["mu"] = {k: mu[k] for k in ("rs_peak", "rs_peak_hz", "rs_margin", "rp_peak",
                                         "rp_peak_hz") if k in mu}
         out["mu"]["parameters"] = [p["name"] for p in mu["parameters"]]
     return out
+
+
+def robustness_curves(rob: dict) -> dict:
+    """The curves a robust analysis's plots are drawn from, as plain lists: ``margins``
+    (loop → the multiloop disk margin against frequency, :func:`~aris_ctrl.design.margins.
+    loop_margins`' ``curves``), ``mu`` (``freqs_hz``, ``mu_rs``, ``rs_peak``,
+    ``rs_peak_hz`` and, when computed, ``mu_rp``, ``rp_peak``, ``rp_peak_hz``; or None) and
+    ``envelope`` (the sampled set's transmissibility ``freqs_hz``, ``min``, ``max`` in dB,
+    rows frequencies, columns axes) — what the gain file keeps for
+    :func:`aris_ctrl.report.report.write_provenance_report`."""
+    S, mu = rob["sampled"], rob["mu"]
+    out = {"margins": {k: m["curves"] for k, m in rob["margins"].items()},
+           "mu": None,
+           "envelope": {"freqs_hz": S.freqs_hz, "min": S.envelope_db["min"],
+                        "max": S.envelope_db["max"]}}
+    if mu is not None:
+        out["mu"] = {k: mu[k] for k in ("freqs_hz", "mu_rs", "rs_peak", "rs_peak_hz",
+                                        "mu_rp", "rp_peak", "rp_peak_hz") if k in mu}
+    return jsonable(out)
 
 
 def _validate(report: DesignReport, plant, model, progress) -> None:
@@ -323,10 +353,10 @@ def _provenance(report: DesignReport, model) -> dict:
     if report.requirement is not None:
         prov["requirement"] = report.requirement.summary()
     if report.robustness is not None:
-        rob = robustness_summary(report.robustness)
-        prov["robustness"] = {k: rob[k] for k in ("passed", "requirements", "members",
-                                                  "uncertainty")}
-        prov["robustness"]["mu"] = rob.get("mu")
+        # the whole summary and the curves, so that `aris-design report NAME.json` redraws
+        # the robustness section (tables and plots) from the gain file alone
+        prov["robustness"] = {**robustness_summary(report.robustness),
+                              "curves": robustness_curves(report.robustness)}
     return prov
 
 

@@ -52,13 +52,13 @@ def design_loop(spec, Kd, plant=None) -> dict:
 
 
 def analysis_steps(spec, n_samples=None, vertices: bool = True, mu: bool = True,
-                   continuous: bool = True) -> int:
+                   continuous: bool = True, nonlinear: bool = False) -> int:
     """How many ``progress`` calls :func:`robustness_analysis` makes."""
     from .uncertainty import UncertaintySet
 
     n = spec.uncertainty.samples if n_samples is None else int(n_samples)
     nv = len(UncertaintySet.from_spec(spec).vertices()) if vertices else 0
-    return 2 + int(continuous) + 1 + nv + n + int(mu)
+    return 2 + int(continuous) + 1 + nv + n + int(mu) + int(nonlinear)
 
 
 def passive_transmissibility_db(dp, freqs_hz) -> np.ndarray:
@@ -78,7 +78,7 @@ def passive_transmissibility_db(dp, freqs_hz) -> np.ndarray:
 def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
                         vertices: bool = True, mu: bool = True, mu_points: int = 40,
                         margin_points: int = 300, continuous: bool = True,
-                        progress=None) -> dict:
+                        nonlinear: bool = False, progress=None) -> dict:
     """Nominal margins (sampled and continuous loop), the sampled set, μ and the verdicts.
 
     Parameters
@@ -101,6 +101,14 @@ def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
         Frequencies of μ (plus ω = 0) and of the nominal disk margins.
     continuous : bool
         Also the continuous loop's nominal margins (``margins["continuous"]``).
+    nonlinear : bool
+        Also the broadband run on the nonlinear plant at the worst member of the sampled
+        set (worst transmissibility at 0.1 Hz:
+        :func:`aris_ctrl.design.worst_case.nonlinear_worst_case`, the design's
+        ``[validation]`` spectrum and duration), its verdicts
+        (:func:`~aris_ctrl.design.worst_case.nonlinear_requirements`: the ⅓-octave
+        requirement, rattle space, coil force, no full extension) added to the
+        requirements.
     progress : callable, optional
         ``progress(label)`` after each step (:func:`analysis_steps` of them).
 
@@ -154,7 +162,18 @@ def robustness_analysis(spec, dp, Kc, Kd, *, model, plant, n_samples=None,
         reqs.append({"key": "mu_robust_stability", "where": "μ",
                      "description": "μ upper bound < 1 (robust stability guaranteed)",
                      "value": math.nan, "limit": 1.0, "passed": False, "at": mu_error})
+    worst_run = None
+    if nonlinear:
+        from .worst_case import nonlinear_requirements, nonlinear_worst_case
+
+        t3 = time.perf_counter()
+        worst_run = nonlinear_worst_case(spec, Kc, Kd, sampled, model=model, plant=plant,
+                                         uset=uset)
+        reqs += nonlinear_requirements(worst_run)
+        step("nonlinear broadband run at the worst member")
+        times["nonlinear"] = time.perf_counter() - t3
     times["total"] = time.perf_counter() - t0
     return {"spec": spec, "margins": margins, "sampled": sampled, "mu": mu_res,
             "requirements": reqs, "passive_db": passive_transmissibility_db(
-                dp, sampled.freqs_hz), "uncertainty": uset.to_dict(), "times_s": times}
+                dp, sampled.freqs_hz), "uncertainty": uset.to_dict(), "nonlinear": worst_run,
+            "times_s": times}

@@ -7,6 +7,7 @@ which replaces the target only when complete (and only with ``force`` if it exis
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from ..errors import ArisError
 from ..files import atomic_dir
 
 __all__ = ["write_report", "write_plots", "design_figures", "reproducible_merits",
+           "provenance_merits", "provenance_figures", "write_provenance_report",
            "ReportExistsError", "failed_checks", "requirement_line", "plot_transmissibility",
            "summary_markdown", "isolation_targets"]
 
@@ -235,6 +237,75 @@ def write_report(report, out_dir, force: bool = False) -> Path:
 
             plot_requirement(report.requirement, tmp / "requirement.png")
             pngs.append("requirement.png")
+        (tmp / "merits.json").write_text(json.dumps(merits, indent=1))
+        (tmp / "summary.md").write_text(summary_markdown(merits, pngs))
+    return out_dir
+
+
+def provenance_merits(prov: dict, gain_file) -> dict:
+    """The figures of merit a gain file's provenance holds (:func:`aris_ctrl.design.job.
+    run_design` writes them), in the form :func:`summary_markdown` reads: the synthesis
+    claims, margins, linear transmissibility, validation, ISS requirement and — when the
+    design job ran its robust step — the robust analysis's summary (``robustness``, without
+    the curves the plots are drawn from)."""
+    merits = {"name": prov.get("design", Path(gain_file).stem), "method": prov.get("method"),
+              "gamma_claimed": prov.get("gamma_claimed"), "norm": prov.get("norm_achieved"),
+              "norm_type": prov.get("norm_type"), "margins": prov.get("margins", {}),
+              "transmissibility_linear_db": prov["transmissibility_linear_db"],
+              "validation": prov.get("validation"), "requirement": prov.get("requirement"),
+              "files": [str(gain_file)]}
+    if prov.get("loop_shaping"):
+        merits["solver"] = prov["loop_shaping"]
+    rob = prov.get("robustness")
+    if rob and "margins" in rob:  # gain files before the whole summary was kept: no section
+        merits["robustness"] = {k: v for k, v in rob.items() if k != "curves"}
+    return merits
+
+
+def _floats(v) -> np.ndarray:
+    """A JSON list (``null`` for a non-finite number) as floats (``nan``)."""
+    return np.array([math.nan if x is None else x for x in v], float)
+
+
+def provenance_figures(prov: dict) -> dict:
+    """The robustness plots redrawn from a gain file's provenance (its ``robustness``
+    ``curves``, :func:`aris_ctrl.design.job.robustness_curves`): ``disk_margin.png`` and,
+    when μ was computed, ``mu.png`` — the same functions as the design report's
+    (:mod:`aris_ctrl.report.robustness`).  Empty when the gain file keeps no curves."""
+    from . import robustness as RB
+
+    curves = (prov.get("robustness") or {}).get("curves")
+    if not curves:
+        return {}
+    name = prov.get("design", "")
+    margins = {loop: {"curves": {k: (_floats(v) if isinstance(v, list) else v)
+                                 for k, v in c.items()}}
+               for loop, c in curves["margins"].items()}
+    figs = {"disk_margin.png": RB.plot_disk_margins(margins, name)}
+    mu = curves.get("mu")
+    if mu:
+        figs["mu.png"] = RB.plot_mu({k: (_floats(v) if isinstance(v, list) else v)
+                                     for k, v in mu.items()}, name)
+    return figs
+
+
+def write_provenance_report(prov: dict, gain_file, out_dir, force: bool = False) -> Path:
+    """Write ``out_dir`` (``summary.md``, ``merits.json`` and the robustness plots) from a
+    gain file's provenance alone (``aris-design report NAME.json``): the summary's sections
+    as the design job wrote them, the robustness section (tables, the nonlinear run at the
+    worst member) and :func:`provenance_figures`.  Whole or not at all, like
+    :func:`write_report`."""
+    from .robustness import save
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not force:
+        raise ReportExistsError(f"{out_dir} exists (use --force to overwrite)")
+    merits = reproducible_merits(provenance_merits(prov, gain_file))
+    with atomic_dir(out_dir) as tmp:
+        pngs = []
+        for name, fig in provenance_figures(prov).items():
+            save(fig, tmp / name)
+            pngs.append(name)
         (tmp / "merits.json").write_text(json.dumps(merits, indent=1))
         (tmp / "summary.md").write_text(summary_markdown(merits, pngs))
     return out_dir

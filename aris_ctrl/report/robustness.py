@@ -376,6 +376,7 @@ def robustness_markdown(rob: dict, level: int = 2) -> list[str]:
         if "rp_peak" in mu:
             L.append(f"- robust performance (requirement weight): peak μ = "
                      f"{_fmt(mu['rp_peak'], 4)} at {_fmt(mu['rp_peak_hz'])} Hz")
+    L += worst_member_markdown(rob.get("nonlinear"), level)
     L += ["", f"{h} Requirements (issue 13)", "",
           f"All met: {'yes' if rob['passed'] else '**no**'}.", "",
           "| requirement | value | limit | at | passed |", "|---|---:|---:|---|---|"]
@@ -384,3 +385,21 @@ def robustness_markdown(rob: dict, level: int = 2) -> list[str]:
                  f"{_fmt(r['limit'])} | {r['at'] or ''} | "
                  f"{'yes' if r['passed'] else '**no**'} |")
     return L + [""]
+
+
+def worst_member_markdown(nl: dict | None, level: int = 2) -> list[str]:
+    """The nonlinear broadband run at the worst member
+    (:func:`aris_ctrl.design.worst_case.nonlinear_worst_case`) as Markdown lines, or none
+    when it did not run."""
+    if not nl:
+        return []
+    req, m = nl["requirement"], nl["margins"]
+    spectrum = "the ISS-like spectrum" if nl["spectrum"] == "iss" else nl["spectrum"]
+    return ["", f"{'#' * level} The nonlinear plant at the worst member", "",
+            f"{nl['member']['kind']} {nl['member']['index']} (worst {nl['metric']}); "
+            f"broadband run of {nl['duration_s']:.4g} s on {spectrum}: worst ⅓-octave band "
+            f"margin {_fmt(req['worst_margin_db'], 3)} dB "
+            f"({'met' if req['passed'] else 'MISSED'}); largest gap "
+            f"{_fmt(m['max_gap_ft'], 4)} ft (rattle margin {_fmt(m['rattle_margin'], 3)}); "
+            f"largest coil force {_fmt(m['max_force_lbf'], 4)} lbf (force margin "
+            f"{_fmt(m['force_margin'], 3)})."]
