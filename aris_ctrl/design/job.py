@@ -288,16 +288,13 @@ def robustness_summary(rob: dict) -> dict:
 def robustness_curves(rob: dict) -> dict:
     """The curves a robust analysis's plots are drawn from, as plain lists: ``margins``
     (loop → the multiloop disk margin against frequency, :func:`~aris_ctrl.design.margins.
-    loop_margins`' ``curves``), ``mu`` (``freqs_hz``, ``mu_rs``, ``rs_peak``,
-    ``rs_peak_hz`` and, when computed, ``mu_rp``, ``rp_peak``, ``rp_peak_hz``; or None) and
-    ``envelope`` (the sampled set's transmissibility ``freqs_hz``, ``min``, ``max`` in dB,
-    rows frequencies, columns axes) — what the gain file keeps for
-    :func:`aris_ctrl.report.report.write_provenance_report`."""
-    S, mu = rob["sampled"], rob["mu"]
-    out = {"margins": {k: m["curves"] for k, m in rob["margins"].items()},
-           "mu": None,
-           "envelope": {"freqs_hz": S.freqs_hz, "min": S.envelope_db["min"],
-                        "max": S.envelope_db["max"]}}
+    loop_margins`' ``curves``) and ``mu`` (``freqs_hz``, ``mu_rs``, ``rs_peak``,
+    ``rs_peak_hz`` and, when computed, ``mu_rp``, ``rp_peak``, ``rp_peak_hz``; or None) —
+    what the gain file keeps for :func:`aris_ctrl.report.report.write_provenance_report`
+    (a few kB; the set's transmissibility envelope, 160 kB on the dense grid, is not kept:
+    the transmissibility plot needs the loop itself)."""
+    mu = rob["mu"]
+    out = {"margins": {k: m["curves"] for k, m in rob["margins"].items()}, "mu": None}
     if mu is not None:
         out["mu"] = {k: mu[k] for k in ("freqs_hz", "mu_rs", "rs_peak", "rs_peak_hz",
                                         "mu_rp", "rp_peak", "rp_peak_hz") if k in mu}
