@@ -310,13 +310,10 @@ def report(R: dict) -> str:
     return "\n".join(L)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=9)
-    ap.add_argument("--rounds", type=int, default=30)
-    ap.add_argument("--no-flags", action="store_true", help="skip the flags comparison")
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args(argv)
+def run(repeat: int = 9, rounds: int = 30, *, with_flags: bool = True) -> dict:
+    """Every measurement of this script (the raw figures :func:`report` renders): the cold
+    compile of both layouts, figures 1 and 2 on both engines, and (``with_flags``) the
+    compiler flags; also called by ``run_all.py --only simulation``."""
     os.environ.pop("ARIS_CTRL_COMPILE", None)
     from aris_ctrl.mechanics.plant import build_plant
 
@@ -325,10 +322,20 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-sim-") as tmp:
         plant = build_plant(_model())
         R["compile"], old, new = compile_cold(plant, Path(tmp))
-        R["figures"] = figures(old, new, args.repeat)
-        R["flags"] = {} if args.no_flags else flags(build_plant(_model()), Path(tmp),
-                                                    args.rounds)
+        R["figures"] = figures(old, new, repeat)
+        R["flags"] = flags(build_plant(_model()), Path(tmp), rounds) if with_flags else {}
     R["load"].append(os.getloadavg()[0])
+    return R
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=9)
+    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--no-flags", action="store_true", help="skip the flags comparison")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+    R = run(args.repeat, args.rounds, with_flags=not args.no_flags)
     text = report(R)
     print(text)
     if args.json:

@@ -19,8 +19,10 @@ Measured (each the median of ``--repeat`` runs unless said otherwise):
 * issue 16's rows, old and new side by side in the same run: the formulations
   (``bench_formulations.py``: the right-hand side, figure 2, the compile) and the sampled
   closed loop and the main job (``bench_loop.py``: the old ``mapaccum`` loop and the
-  expanded formulation against the whole step in C).  ``--only formulations`` or
-  ``--only loop`` measures one of them and replaces its section of ``--out``.
+  expanded formulation against the whole step in C), the simulator and the plant's first
+  C compile (``bench_simulation.py``: the Python engine and the separate libraries against
+  the fused engine and the one library).  ``--only formulations``, ``--only loop`` or
+  ``--only simulation`` measures one of them and replaces its section of ``--out``.
 
 Where a target is missed the report says what bounds it (counts of operations, integrator
 statistics, a profile).  Run: ``python benchmarks/run_all.py``.
@@ -49,7 +51,12 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import bench_formulations, bench_loop, compare_sympy  # noqa: E402
+from benchmarks import (  # noqa: E402
+    bench_formulations,
+    bench_loop,
+    compare_sympy,
+)
+from benchmarks import bench_simulation as simulator_bench  # noqa: E402
 
 TARGETS = {
     "build_s": 5.0,          # 48-coordinate build
@@ -619,13 +626,21 @@ def report(R: dict) -> str:
         text = _splice(text, bench_formulations.report(R["formulations"]))
     if R.get("loop"):
         text = _splice(text, bench_loop.report(R["loop"]), bench_loop.SECTION)
+    if R.get("simulator"):
+        return _splice(text, simulator_section(R["simulator"]), SIMULATOR_SECTION)
     return _splice(text, SIMULATOR_PLACEHOLDER, SIMULATOR_SECTION) \
         if SIMULATOR_SECTION not in text else text
 
 
+def simulator_section(R: dict) -> str:
+    """The simulator-and-compile section from ``bench_simulation.run``'s figures."""
+    return f"{SIMULATOR_SECTION}\n\n{simulator_bench.report(R)}\n"
+
+
 #: Issue 16's simulator and compile rows (figure 2 per 10 s, the plant's first C compile),
-#: measured by ``benchmarks/bench_simulation.py`` (another engineer's part): their section
-#: is kept as it is in RESULTS.md, or this placeholder written where there is none.
+#: measured by ``benchmarks/bench_simulation.py`` (``--only simulation``, and the full run):
+#: without those figures the section is kept as it is in RESULTS.md, or this placeholder
+#: written where there is none.
 SIMULATOR_SECTION = "## Simulator and the plant's C compile, old and new (issue 16)"
 SIMULATOR_PLACEHOLDER = (
     f"{SIMULATOR_SECTION}\n\n"
@@ -1149,10 +1164,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cap", type=float, default=600.0,
                     help="time cap of the closed-loop and synthesis runs, s")
     ap.add_argument("--duration", type=float, default=100.0, help=argparse.SUPPRESS)
-    ap.add_argument("--only", choices=["formulations", "loop"], default=None,
+    ap.add_argument("--only", choices=["formulations", "loop", "simulation"], default=None,
                     help="measure only the old and new formulations side by side "
-                         "(bench_formulations.py), or the old and new sampled loop and "
-                         "main job (bench_loop.py), and replace that section of --out")
+                         "(bench_formulations.py), the old and new sampled loop and "
+                         "main job (bench_loop.py), or the old and new simulator and the "
+                         "plant's first C compile (bench_simulation.py), and replace that "
+                         "section of --out")
     ap.add_argument("--no-job", action="store_true",
                     help="--only loop: without the main job (two runs of a minute or more)")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
@@ -1175,6 +1192,14 @@ def main(argv=None) -> int:
         old = a.out.read_text() if a.out.exists() else ""
         _write(a.out, _splice(old, bench_formulations.report(R)))
         print(bench_formulations.report(R))
+        return 0
+    if a.only == "simulation":
+        R = simulator_bench.run(a.repeat)
+        if a.json:
+            a.json.write_text(json.dumps(R, indent=1, default=str))
+        old = a.out.read_text() if a.out.exists() else ""
+        _write(a.out, _splice(old, simulator_section(R), SIMULATOR_SECTION))
+        print(simulator_section(R))
         return 0
     if a.only == "loop":
         R = bench_loop.run(a.duration, min(3, a.repeat), not a.no_job)
@@ -1212,6 +1237,8 @@ def main(argv=None) -> int:
     R["formulations"] = bench_formulations.run(a.repeat, duration=a.duration)
     print("old and new sampled loop, main job ...", flush=True)
     R["loop"] = bench_loop.run(a.duration, min(3, a.repeat))
+    print("old and new simulator, the plant's first compile ...", flush=True)
+    R["simulator"] = simulator_bench.run(a.repeat)
     text = report(R)
     _write(a.out, text)
     if a.json:
