@@ -27,9 +27,15 @@ def job(tmp_path_factory):
 def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, capsys):
     monkeypatch.setenv("ARIS_CTRL_CACHE", str(job / "cache"))
     design = str(job / "designs" / "lqr_default.toml")
-    assert main(["design", design, "--no-validate", "--no-robustness", "--quiet"]) == 0
+    # without the robust step only the linear isolation targets are judged: the retuned LQG
+    # gives 10 Hz up on the rotations (its crossover sits near 20 Hz to survive the delay),
+    # so the job exits 1 and names exactly those targets
+    assert main(["design", design, "--no-validate", "--no-robustness", "--quiet"]) == 1
     first = capsys.readouterr().out
     assert "model miss" in first
+    failed = [line for line in first.splitlines() if line.startswith("FAILED: ")]
+    assert failed and all("at 10 Hz (linear" in line for line in failed)
+    assert any(line.startswith("FAILED: isolation target: roll") for line in failed)
     out = job / "designs" / "out"
     for ext in ("npz", "mat", "json"):
         assert (out / f"lqr_default.{ext}").is_file()
@@ -48,7 +54,7 @@ def test_main_job_writes_gains_and_report_then_uses_the_cache(job, monkeypatch, 
     assert "exists" in capsys.readouterr().err
     # … and with it the second run loads the model from the cache
     assert main(["design", design, "--no-validate", "--no-robustness", "--quiet",
-                 "--force"]) == 0
+                 "--force"]) == 1
     assert "model hit" in capsys.readouterr().out
     # (a corrupt cache entry is rebuilt, never used: tests/test_cache.py)
     # the report can be rewritten from the gain file alone
