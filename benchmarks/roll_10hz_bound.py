@@ -20,6 +20,17 @@ The result is then checked independently: each corner (and the mid points) close
 degree-8 Padé delay, its poles, and ``control.disk_margins``.
 
 Run: ``python benchmarks/roll_10hz_bound.py --structure classical`` (about a minute).
+
+What it found (2026-12-18): with ``robust_default``'s first-order roll-off the best any
+(g, roll-off) reaches with α ≥ 0.3 at every corner is 4.4 dB short of −60 dB (g = 11.5,
+3.3 Hz: roll −55.6 dB at the worst corner; the shipped g = 9, 4 Hz: −55.1, as measured on the
+full model).  It is the structure, not the delay: a loop rolled off at second order from
+~3.6 Hz with lead zeros at 31 and 150 Hz (conditionally stable, crossover 33–63 Hz,
+|L(10 Hz)| ≈ 11) meets −60 dB at every corner with 3.0 dB to spare and α ≥ 0.306 (nominal α
+1.18), checked on 81 members with a degree-8 Padé delay and ``control.disk_margins``.  That
+shaping is not in :mod:`aris_ctrl.design.classical` yet, and the single-axis model ignores
+the cross-axis coupling and the low frequencies.  (Kept here rather than in
+``designs/robust_default.toml``, whose SHA-256 is the identity of its Monte-Carlo campaign.)
 """
 from __future__ import annotations
 
