@@ -531,14 +531,35 @@ def _cov_reconstruct(blocks, X, Y, Ah, Bh, Ch, Dk):
 def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
                            region: PoleRegion | None, *, coupling_margin: float = 1e-2,
                            bound: float = 1e6, eps: float = 1e-8,
-                           time_limit: float = 600.0) -> LMIResult:
+                           strictly_proper: bool = False, exact_gamma: bool = False,
+                           time_limit: float = 600.0,
+                           method: str = "region_output_feedback") -> LMIResult:
     """H∞ output feedback with the closed-loop poles in ``region`` (Scherer, Gahinet &
-    Chilali's change of variables, common Lyapunov matrix: conservative).
+    Chilali's change of variables, common Lyapunov matrix: conservative).  With
+    ``region=None`` this is the plain change-of-variables H∞ LMI ([4]_ of
+    :mod:`aris_ctrl.design.lmi`), which :func:`aris_ctrl.design.synthesis.hinf_lmi` uses
+    for ``strictly_proper=True``.
+
+    Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
+
+        [ AY+YAᵀ+B2Ĉ+ĈᵀB2ᵀ   *                    *                 *  ]
+        [ Â+(A+B2D̂C2)ᵀ       AᵀX+XA+B̂C2+C2ᵀB̂ᵀ    *                 *  ]  ≺ 0.
+        [ (B1+B2D̂D21)ᵀ       (XB1+B̂D21)ᵀ          −γI               *  ]
+        [ C1Y+D12Ĉ           C1+D12D̂C2            D11+D12D̂D21      −γI ]
 
     The coupling is tightened to ``[Y βI; βI X] ⪰ 0``, ``β = 1 + coupling_margin``, so that
     ``I − XY`` stays invertible; ``X, Y ⪯ bound·I``.  The controller is checked on ``P``:
     poles and achieved norm are computed, ``info["in_region"]`` says whether the poles of
     the actual closed loop are in the region.
+
+    Parameters
+    ----------
+    strictly_proper : bool
+        ``D̂ = D_K = 0``.
+    exact_gamma : bool
+        Also solve with ``β = 1`` first: the LMI optimum γ*, ``info["gamma_star"]``.
+    method : str
+        The method named in errors.
 
     Raises
     ------
@@ -552,13 +573,13 @@ def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
     blocks = sp.blocks()
     A, B1, B2, C1, C2, D11, D12, D21, D22 = blocks
     if np.any(D22 != 0):
-        raise SynthesisError("region_output_feedback: D22 ≠ 0 is not supported",
-                             status="D22", method="region_output_feedback")
+        raise SynthesisError(f"{method}: the design plant has D22 ≠ 0 (not supported)",
+                             status="D22", method=method)
     n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((n, n), symmetric=True)
-    Ah, Bh, Ch, Dh = (cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n)),
-                      cp.Variable((nu, ny)))
+    Ah, Bh, Ch = cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n))
+    Dh = np.zeros((nu, ny)) if strictly_proper else cp.Variable((nu, ny))
     g = cp.Variable()
     I_n = np.eye(n)
     AY = A @ Y + B2 @ Ch
@@ -571,26 +592,38 @@ def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
     M43 = D11 + D12 @ Dh @ D21
     L = cp.bmat([[AY + AY.T, M21.T, M31.T, M41.T], [M21, AX + AX.T, M32.T, M42.T],
                  [M31, M32, -g * np.eye(nw), M43.T], [M41, M42, M43, -g * np.eye(nz)]])
-    beta = 1.0 + coupling_margin
     Pt = cp.bmat([[Y, I_n], [I_n, X]])
-    cons = [_sym(L) << -eps * np.eye(2 * n + nw + nz),
-            _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> 0,
-            X << bound * I_n, Y << bound * I_n]
+    rest = [X << bound * I_n, Y << bound * I_n]
     if region is not None:
         Acal = cp.bmat([[AY, A + B2 @ Dh @ C2], [Ah, AX]])
-        cons += region.scaled(sp.omega0).constraints(_sym(Pt), Acal, eps)
-    prob = cp.Problem(cp.Minimize(g), cons)
-    info = _solve(prob, time_limit)
-    _ok(info, "region_output_feedback", "region_output_feedback")
+        rest += region.scaled(sp.omega0).constraints(_sym(Pt), Acal, eps)
+
+    def cons(beta):
+        return [_sym(L) << -eps * np.eye(2 * n + nw + nz),
+                _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> 0, *rest]
+
+    gamma_star = None
+    if exact_gamma:  # the LMI optimum itself, without the coupling margin
+        first = _solve(cp.Problem(cp.Minimize(g), cons(1.0)), time_limit)
+        if first["status"] in ("optimal", "optimal_inaccurate") and g.value is not None:
+            gamma_star = float(g.value)
+    beta = 1.0 + coupling_margin
+    info = _solve(cp.Problem(cp.Minimize(g), cons(beta)), time_limit)
+    if info["status"] not in ("optimal", "optimal_inaccurate") or X.value is None:
+        raise SynthesisError(f"{method}: the LMI is {info['status']} ({info})",
+                             gamma=gamma_star, status=info["status"], method=method)
     Ks, condN = _cov_reconstruct(blocks, _sym(X.value), _sym(Y.value), Ah.value, Bh.value,
-                                 Ch.value, Dh.value)
+                                 Ch.value, np.zeros((nu, ny)) if strictly_proper else Dh.value)
     K = sp.controller(Ks)
     ev, hn = closed_loop_norm(P, K, nmeas, ncon)
     if not ev.real.max() < 0:
-        raise SynthesisError(f"region_output_feedback: the controller does not stabilise the "
+        raise SynthesisError(f"{method}: the controller does not stabilise the "
                              f"plant (largest real part {ev.real.max():.3g}, γ {g.value})",
-                             status="reconstruction", method="region_output_feedback")
-    info.update(omega0=sp.omega0, cond_N=condN, beta=beta, time_total=time.perf_counter() - t0)
+                             gamma=float(g.value), status="reconstruction", method=method)
+    info.update(omega0=sp.omega0, cond_N=condN, beta=beta, n=n, lmi_size=2 * n + nw + nz,
+                time_total=time.perf_counter() - t0)
+    if gamma_star is not None:
+        info["gamma_star"] = gamma_star
     if region is not None:
         info["region"] = [region.figures(ev)]
         info["in_region"] = [region.contains(ev, rtol=1e-4)]

@@ -380,13 +380,6 @@ def _scaled(P: ct.StateSpace, iters: int = 40):
     return Ps, sc, w0
 
 
-def _unscale_controller(K: ct.StateSpace, w0: float) -> ct.StateSpace:
-    """Controller for ``P`` from one for ``P(ω₀ s)``: ``K(s) = K_s(s/ω₀)``."""
-    if K.nstates == 0:
-        return K
-    return ct.ss(K.A * w0, K.B * np.sqrt(w0), K.C * np.sqrt(w0), K.D)
-
-
 #: Clarabel settings for the LMIs (its defaults, 1e-8; tighter ones end "inaccurate" on the
 #: ARIS design plant).
 CLARABEL_SETTINGS: dict = {}
@@ -480,21 +473,11 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
     ``eps`` apply to the change-of-variables route only.
 
     ``strictly_proper=True`` (``D_K = 0``) uses Scherer, Gahinet & Chilali's change of
-    variables:
-
-    Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
-
-        [ AY+YAᵀ+B2Ĉ+ĈᵀB2ᵀ   *                    *                 *  ]
-        [ Â+(A+B2D̂C2)ᵀ       AᵀX+XA+B̂C2+C2ᵀB̂ᵀ    *                 *  ]  ≺ 0,
-        [ (B1+B2D̂D21)ᵀ       (XB1+B̂D21)ᵀ          −γI               *  ]
-        [ C1Y+D12Ĉ           C1+D12D̂C2            D11+D12D̂D21      −γI ]
-
-        [ Y  I ]
-        [ I  X ]  ≻ 0.
-
-    The controller follows from ``M Nᵀ = I − XY`` (here ``M = I``): ``D_K = D̂``,
-    ``C_K = (Ĉ − D_K C2 Y) M⁻ᵀ``, ``B_K = N⁻¹(B̂ − X B2 D_K)``,
-    ``A_K = N⁻¹(Â − N B_K C2 Y − X B2 C_K Mᵀ − X(A + B2 D_K C2)Y) M⁻ᵀ``.
+    variables, the LMI of :func:`aris_ctrl.design.lmi_regions.region_output_feedback`
+    without a pole region: X, Y, Â, B̂, Ĉ and γ, the coupling tightened to
+    ``[Y βI; βI X] ⪰ 0`` (β = 1 + ``coupling_margin``) so that ``I − XY`` stays
+    invertible; ``exact_gamma=True`` also solves for the unmodified optimum γ*
+    (``solver["gamma_star"]``, ``solver["gamma_optimal"]``).
 
     Raises
     ------
@@ -502,8 +485,6 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
         When the LMI is infeasible or the solver fails (with its status), or when the
         reconstructed controller does not stabilise the plant.
     """
-    import cvxpy as cp
-
     t0 = time.perf_counter()
     if not strictly_proper:
         from .lmi import hinf_projection
@@ -511,83 +492,16 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
         check_well_posed(dp, "hinf_lmi", need_regular=False)
         K, gam, info = hinf_projection(dp.P, dp.nmeas, dp.ncon, time_limit=time_limit)
         return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
-    Ps, _sc, w0 = _scaled(dp.P)
-    A, B1, B2, C1, C2, D11, D12, D21, D22 = _blocks(Ps, dp.nmeas, dp.ncon)
-    if np.any(D22 != 0):
-        raise SynthesisError("hinf_lmi: the design plant has D22 ≠ 0 (not supported)",
-                             method="hinf_lmi", status="D22")
-    n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
-    X = cp.Variable((n, n), symmetric=True)
-    Y = cp.Variable((n, n), symmetric=True)
-    Ah = cp.Variable((n, n))
-    Bh = cp.Variable((n, ny))
-    Ch = cp.Variable((nu, n))
-    Dh = np.zeros((nu, ny)) if strictly_proper else cp.Variable((nu, ny))
-    g = cp.Variable()
-    I_n = np.eye(n)
+    from .lmi_regions import region_output_feedback
 
-    def lmi(gam):
-        M11 = A @ Y + Y @ A.T + B2 @ Ch + (B2 @ Ch).T
-        M21 = Ah + (A + B2 @ Dh @ C2).T
-        M22 = A.T @ X + X @ A + Bh @ C2 + (Bh @ C2).T
-        M31 = (B1 + B2 @ Dh @ D21).T
-        M32 = (X @ B1 + Bh @ D21).T
-        M41 = C1 @ Y + D12 @ Ch
-        M42 = C1 + D12 @ Dh @ C2
-        M43 = D11 + D12 @ Dh @ D21
-        L = cp.bmat([[M11, M21.T, M31.T, M41.T], [M21, M22, M32.T, M42.T],
-                     [M31, M32, -gam * np.eye(nw), M43.T], [M41, M42, M43, -gam * np.eye(nz)]])
-        return _sym(L) << -eps * np.eye(2 * n + nw + nz)
-
-    def coupling(beta):
-        return _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> eps * np.eye(2 * n)
-
-    info = {"solver": "cvxpy/CLARABEL", "omega0": w0, "n": n, "lmi_size": 2 * n + nw + nz}
-    gstar = None
-    if exact_gamma:  # the LMI optimum itself, without the coupling margin
-        prob = cp.Problem(cp.Minimize(g), [lmi(g), coupling(1.0)])
-        status, err = _clarabel(prob, time_limit)
-        info.update(phase1_status=status,
-                    phase1_time=prob.solver_stats.solve_time if prob.solver_stats else None)
-        if status in ("optimal", "optimal_inaccurate") and g.value is not None:
-            gstar = float(g.value)
-            info["gamma_star"] = gstar
-    prob2 = cp.Problem(cp.Minimize(g), [lmi(g), coupling(1.0 + coupling_margin)])
-    status, err = _clarabel(prob2, time_limit)
-    info.update(status=status, beta=1.0 + coupling_margin,
-                solve_time=prob2.solver_stats.solve_time if prob2.solver_stats else None,
-                iterations=prob2.solver_stats.num_iters if prob2.solver_stats else None)
-    if status not in ("optimal", "optimal_inaccurate") or g.value is None or X.value is None:
-        raise SynthesisError(f"hinf_lmi: the LMI is {status} ({err or 'no solution'})",
-                             gamma=gstar, status=status, method="hinf_lmi")
-    gam = float(g.value)
-    sol = [X.value, Y.value, Ah.value, Bh.value, Ch.value,
-           np.zeros((nu, ny)) if strictly_proper else Dh.value]
-    Xv, Yv, Ahv, Bhv, Chv, Dk = sol
-    K = _reconstruct(A, B2, C2, Xv, Yv, Ahv, Bhv, Chv, Dk, info)
-    K = _unscale_controller(K, w0)
-    return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
-
-
-def _reconstruct(A, B2, C2, X, Y, Ah, Bh, Ch, Dk, info, rtol=1e-9):
-    """Controller from the LMI variables, with ``N Mᵀ = I − XY`` split by an SVD
-    (``N = U Σ^½``, ``M = V Σ^½``); directions where ``I − XY`` is singular to ``rtol``
-    (the optimum's degenerate controller states) are dropped, which gives a controller of
-    order ``rank(I − XY)``."""
-    n = A.shape[0]
-    U, sv, Vt = np.linalg.svd(np.eye(n) - X @ Y)
-    k = int(np.sum(sv > rtol * sv[0]))
-    info["cond_I_minus_XY"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    info["controller_order"] = k
-    r = np.sqrt(sv[:k])
-    N = U[:, :k] * r[None, :]
-    M = Vt[:k].T * r[None, :]
-    Ni = (U[:, :k] / r[None, :]).T  # left inverse of N
-    Mi = (Vt[:k].T / r[None, :])  # Mᵀ Mi = I
-    Ck = (Ch - Dk @ C2 @ Y) @ Mi
-    Bk = Ni @ (Bh - X @ B2 @ Dk)
-    Ak = Ni @ (Ah - N @ Bk @ C2 @ Y - X @ B2 @ Ck @ M.T - X @ (A + B2 @ Dk @ C2) @ Y) @ Mi
-    return ct.ss(Ak, Bk, Ck, Dk)
+    r = region_output_feedback(dp.P, dp.nmeas, dp.ncon, None, coupling_margin=coupling_margin,
+                               eps=eps, strictly_proper=True, exact_gamma=exact_gamma,
+                               time_limit=time_limit, method="hinf_lmi")
+    info = {k: v for k, v in r.info.items() if not isinstance(v, list)}
+    info["solver"] = f"cvxpy/{r.info['solver']} (change of variables, D_K = 0)"
+    if "gamma_star" in info:
+        info["gamma_optimal"] = info["gamma_star"]
+    return _finish(dp, "hinf_lmi", r.controller, r.gamma, t0, info, "inf")
 
 
 # --------------------------------------------------------------------------- LMI regions
