@@ -179,3 +179,50 @@ def test_pole_region_method_from_a_design_file(tmp_path):
     with pytest.raises(DesignFileError) as e:
         load_design(f)
     assert e.value.table == "synthesis.pole_region" and e.value.key == "zeta"
+
+
+def test_mixed_h2_hinf_method_from_a_design_file(tmp_path):
+    """``method = "h2_hinf_lmi_state"`` with ``[synthesis.h2_channel]``: read and checked with
+    the file, reaches the LMI through synthesize(); no bound gives the LQR cost of the channel
+    (Khargonekar–Rotea), an active bound holds on the achieved closed loop and costs H2."""
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.lmi import design_plant_from_ss
+    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.spec import designs_dir, load_design
+    from aris_ctrl.errors import SynthesisError
+
+    text = (designs_dir() / "hinf_default.toml").read_text().replace(
+        'model = "../models/', f'model = "{designs_dir().parent}/models/', 1).replace(
+        'method = "hinf"', 'method = "h2_hinf_lmi_state"', 1)
+    head, rest = text.split("\n[synthesis]\n", 1)
+    tail = rest[rest.index("\n[", 0):]
+    channel = '\n[synthesis.h2_channel]\ninputs = ["w0"]\noutputs = ["z0", "z1"]\n'
+    f = tmp_path / "d.toml"
+    P = _toy()
+    dp = design_plant_from_ss(P, 1, 1)
+    lqr_cost = _lqr_h2(P, [0])
+    results = {}
+    for bound in (0.0, None):
+        if bound is None:  # 80 % of what the H2-optimal gain achieves: active
+            bound = 0.8 * results[0.0].hinf
+        f.write_text(head + f"\n[synthesis]\nhinf_bound = {bound!r}\n" + tail + channel)
+        spec = load_design(f)
+        opts = method_options(spec.method, spec.synthesis, f)
+        assert opts["h2_channel"] == {"inputs": ["w0"], "outputs": ["z0", "z1"]}
+        results[bound] = res = syn.synthesize(dp, spec.method, **opts)
+        assert res.state_feedback and res.norm_type == "2"
+        assert res.solver["h2_inputs"] == ["w0"] and res.solver["h2_outputs"] == ["z0", "z1"]
+        CL = ct.ss(P.A + P.B[:, 2:] @ res.controller.D, P.B[:, :1],
+                   P.C[:2] + P.D[:2, 2:] @ res.controller.D, np.zeros((2, 1)))
+        assert h2_norm(CL) == pytest.approx(res.norm, rel=1e-6)
+        assert res.norm <= res.solver["h2_bound"] * (1 + 1e-6)
+    free, act = results[0.0], results[bound]
+    assert free.gamma is None and free.norm == pytest.approx(lqr_cost, rel=1e-4)
+    assert act.gamma == bound and act.hinf <= bound * (1 + 1e-6)
+    assert act.norm > lqr_cost * (1 + 1e-3)
+    f.write_text(head + "\n[synthesis]\n" + tail + '\n[synthesis.h2_channel]\ninputs = "w0"\n')
+    with pytest.raises(DesignFileError) as e:
+        load_design(f)
+    assert e.value.table == "synthesis.h2_channel" and e.value.key == "inputs"
+    with pytest.raises(SynthesisError, match="w_as_x"):
+        syn.h2_hinf_lmi_state(dp, h2_channel={"inputs": ["w_as_x"]})

@@ -89,7 +89,7 @@ from .scaling import ScaledPlant, scale_plant
 
 __all__ = ["PoleRegion", "LMIResult", "region_state_feedback", "region_output_feedback",
            "multi_model_state_feedback", "multi_model_output_feedback", "common_certificate",
-           "mixed_h2_hinf_state_feedback", "scale_like", "closed_loop_norm"]
+           "mixed_h2_hinf_state_feedback", "scale_like", "closed_loop_norm", "H2Channel"]
 
 
 # --------------------------------------------------------------------------- regions
@@ -189,6 +189,77 @@ class PoleRegion:
             r = self.omega_max
             out.append(_sym(cp.bmat([[-r * X, AX], [AX.T, -r * X]])) << -margin * np.eye(2 * n))
         return out
+
+
+@dataclass(frozen=True)
+class H2Channel:
+    """The H2 channel of a mixed H2/H∞ design: exogenous inputs and performance outputs by
+    signal name (``[synthesis.h2_channel]``; None: the design's default).
+
+    Attributes
+    ----------
+    inputs : tuple of str or None
+        Names of ``w`` signals (the design plant's ``w_names``).
+    outputs : tuple of str or None
+        Names of ``z`` signals (``z_names``).
+    """
+
+    inputs: tuple | None = None
+    outputs: tuple | None = None
+
+    @classmethod
+    def from_table(cls, table: dict, path=None) -> H2Channel:
+        """The channel of a design file's ``[synthesis.h2_channel]`` table (keys ``inputs``
+        and ``outputs``, each an optional non-empty list of signal names).
+
+        Raises
+        ------
+        DesignFileError
+            Naming the file, the table and the key.
+        """
+        where = "synthesis.h2_channel"
+        known = {"inputs", "outputs"}
+        vals = {}
+        for k, v in table.items():
+            if k not in known:
+                raise DesignFileError(path or "<design>", where, k,
+                                      f"one of {', '.join(sorted(known))}")
+            if (not isinstance(v, list) or not v
+                    or not all(isinstance(x, str) and x for x in v) or len(set(v)) != len(v)):
+                raise DesignFileError(path or "<design>", where, k,
+                                      f"a non-empty list of distinct signal names, got {v!r}")
+            vals[k] = tuple(v)
+        return cls(**vals)
+
+    def indices(self, w_names, z_names, D11: np.ndarray, default_inputs) -> tuple[list, list]:
+        """Indices into ``w`` and ``z``.  Default inputs: ``default_inputs`` (names); default
+        outputs: every ``z`` with no direct feedthrough from the inputs (``D11`` rows zero
+        there: an H2 norm is finite only without one).
+
+        Raises
+        ------
+        SynthesisError
+            A name the design plant does not have, or an empty default channel.
+        """
+        def pick(names, known, what):
+            miss = [x for x in names if x not in known]
+            if miss:
+                raise SynthesisError(f"h2_channel: {what} {', '.join(miss)} not in the design "
+                                     f"plant (it has {', '.join(known)})", status="h2_channel",
+                                     method="h2_hinf_lmi_state")
+            return [list(known).index(x) for x in names]
+
+        wi = pick(self.inputs if self.inputs is not None else tuple(default_inputs),
+                  tuple(w_names), "inputs")
+        if self.outputs is not None:
+            zi = pick(self.outputs, tuple(z_names), "outputs")
+        else:
+            zi = [i for i in range(len(z_names)) if not np.any(D11[i, wi] != 0)]
+        if not wi or not zi:
+            raise SynthesisError("h2_channel: the H2 channel is empty (inputs "
+                                 f"{wi}, outputs {zi})", status="h2_channel",
+                                 method="h2_hinf_lmi_state")
+        return wi, zi
 
 
 def _sym(M):

@@ -111,6 +111,16 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         _TIME_LIMIT),
         doc="H∞ output feedback with regional pole placement (Chilali–Gahinet LMI regions, "
             "common Lyapunov matrix; aris_ctrl.design.lmi_regions)"),
+    Method("h2_hinf_lmi_state", False, (
+        Option("hinf_bound", "number", 0.0, minimum=0.0,
+               doc="bound on ‖T_zw‖∞ of the whole w → z (0: none, the H2-optimal gain)"),
+        Option("h2_channel", "table", None,
+               doc="[synthesis.h2_channel]: inputs, outputs — lists of w and z signal "
+                   "names of the H2 channel (default: the stator accelerations → every z "
+                   "without feedthrough from them)"),
+        _TIME_LIMIT),
+        doc="mixed H2/H∞ state feedback (Khargonekar–Rotea LMIs, one Lyapunov matrix; "
+            "aris_ctrl.design.lmi_regions)"),
     # ---- end LMI-only designs ----------------------------------------------------------
     Method("classical", True, _CLASSICAL,
            doc="classical: acceleration feedback + blended velocity + relative position "

@@ -36,8 +36,11 @@ channel), ``corner_hz`` (Hz) — the robustness channel of :class:`design_plant.
                   (H∞: McFarlane–Glover around the classical loop, whose options
                   ``acceleration_gain`` … ``blend_hz`` are then the shaping), ``ltr_q``
                   (LQG: loop transfer recovery at the controls), ``strictly_proper``
-                  (LMI: D_K = 0), ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s);
-                  every option and default: :data:`aris_ctrl.design.methods.REGISTRY`.
+                  (LMI: D_K = 0), ``coupling_margin`` (LMI), ``time_limit`` (LMI solver, s),
+                  ``[synthesis.pole_region]`` (``hinf_lmi_region``), ``hinf_bound`` and
+                  ``[synthesis.h2_channel]`` (``h2_hinf_lmi_state``: ``inputs``, ``outputs``,
+                  lists of signal names); every option and default:
+                  :data:`aris_ctrl.design.methods.REGISTRY`.
 ``[validation]``  ``enabled``, ``frequencies_hz``, ``amplitude_ft`` (sine-dwell relative motion),
                   ``periods``, ``sampled`` (also the zero-order-hold loop), ``duration_s``
                   (broadband run), ``seed``, ``spectrum`` (``"iss"`` or a CSV/NPZ file of
@@ -210,11 +213,14 @@ def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
             rd.fail("synthesis", key, f"an option of the design's method(s) "
                     f"({', '.join(sorted(used))}); it is one of {', '.join(takers)}")
         opt = SYNTHESIS_KEYS[key]
-        if opt.kind == "table":  # [synthesis.pole_region] (aris_ctrl.design.lmi_regions)
-            from .lmi_regions import PoleRegion
+        if opt.kind == "table":  # [synthesis.pole_region], [synthesis.h2_channel]
+            from .lmi_regions import H2Channel, PoleRegion
 
-            tab = rd.section(f"synthesis.{key}", {"sigma", "zeta", "omega_max"})
-            PoleRegion.from_table(tab, rd.path)
+            keys, parse = {"pole_region": ({"sigma", "zeta", "omega_max"},
+                                           PoleRegion.from_table),
+                           "h2_channel": ({"inputs", "outputs"}, H2Channel.from_table)}[key]
+            tab = rd.section(f"synthesis.{key}", keys)
+            parse(tab, rd.path)
             synthesis[key] = dict(tab)
         elif opt.kind == "boolean":
             synthesis[key] = rd.boolean(sy, "synthesis", key, opt.default)

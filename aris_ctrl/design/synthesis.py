@@ -49,7 +49,8 @@ from .plant import DesignPlant
 from .scaling import scale_plant
 
 __all__ = ["SynthesisResult", "lqr", "lqg", "h2", "hinf", "hinf_lmi", "hinf_lmi_state",
-           "classical", "synthesize", "METHODS", "check_well_posed"]
+           "hinf_lmi_region", "h2_hinf_lmi_state", "classical", "synthesize", "METHODS",
+           "check_well_posed"]
 
 
 @dataclass
@@ -522,6 +523,42 @@ def hinf_lmi_region(dp: DesignPlant, pole_region: dict | None = None,
             "solver": f"cvxpy/{r.info['solver']} (change of variables, pole region)"}
     info.update({f"region_{k}": v for k, v in (r.info.get("region") or [{}])[0].items()})
     return _finish(dp, "hinf_lmi_region", r.controller, r.gamma, t0, info, "inf")
+
+
+def h2_hinf_lmi_state(dp: DesignPlant, hinf_bound: float = 0.0,
+                      h2_channel: dict | None = None,
+                      time_limit: float = 600.0) -> SynthesisResult:
+    """Mixed H2/H∞ state feedback: minimise the H2 norm of ``[synthesis.h2_channel]``
+    subject to ``‖T_zw‖∞ < hinf_bound`` on the whole ``w → z``
+    (:func:`aris_ctrl.design.lmi_regions.mixed_h2_hinf_state_feedback`: Khargonekar &
+    Rotea's LMIs, one Lyapunov matrix for both, so the H2 figure is a bound).
+
+    ``hinf_bound = 0`` drops the H∞ constraint: the H2-optimal (LQR) state feedback of the
+    channel.  The channel's inputs default to the stator accelerations (``w_stator`` of
+    :meth:`~aris_ctrl.design.plant.DesignPlant.performance_slices`), its outputs to every
+    ``z`` without feedthrough from them.  ``gamma`` is the H∞ bound (None without one);
+    ``norm`` the achieved H2 norm of the channel; ``solver["h2_bound"]`` the certified
+    ``√tr Z``, ``solver["hinf_channel"]`` the achieved H∞ norm of ``w → z``.
+    """
+    from .lmi_regions import H2Channel, mixed_h2_hinf_state_feedback
+
+    t0 = time.perf_counter()
+    ch = H2Channel.from_table(h2_channel or {})
+    nz = dp.P.noutputs - dp.nmeas
+    D11 = np.asarray(dp.P.D)[:nz, :dp.P.ninputs - dp.ncon]
+    stator = dp.performance_slices()["w_stator"]
+    wi, zi = ch.indices(dp.w_names, dp.z_names[:nz], D11, dp.w_names[stator])
+    r = mixed_h2_hinf_state_feedback(dp.P, dp.nmeas, dp.ncon, wi, zi,
+                                     hinf_bound if hinf_bound > 0 else None,
+                                     time_limit=time_limit)
+    info = {k: v for k, v in r.info.items() if not isinstance(v, list | dict)}
+    info.update(solver=f"cvxpy/{r.info['solver']} (mixed H2/H∞, state feedback)",
+                h2_bound=r.h2_bound, h2_channel_achieved=r.h2[0],
+                h2_inputs=[dp.w_names[i] for i in wi], h2_outputs=[dp.z_names[i] for i in zi])
+    res = _finish(dp, "h2_hinf_lmi_state", r.controller, r.gamma, t0, info, "inf",
+                  state_feedback=True)
+    res.norm, res.norm_type = r.h2[0], "2"  # the channel's H2 norm: what was minimised
+    return res
 
 
 # --------------------------------------------------------------------------- classical
