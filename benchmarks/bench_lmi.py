@@ -2,9 +2,13 @@
 
 Plants: the 18-state compact plant of ``tests/test_synthesis.py`` (constant performance
 weight) and ``designs/hinf_default.toml``'s 54-state plant (built as
-:func:`aris_ctrl.io.gains.run_design` does).  ``--full`` also attempts the projection LMI on the
-54-state plant (``--time-limit`` seconds per solve; on a 2-core machine it does not finish:
-see the closing note of issue 14).  Prints a Markdown table.
+:func:`aris_ctrl.io.gains.run_design` does: the weighted generalized plant, 30 w, 18 z,
+12 y, 6 u).  On both: sb10ad at γ_opt and 1.02 γ_opt, and the two-step projection LMI at
+(1 + δ)·γ_opt (``hinf_lmi(decoupled=True)``).  ``--full`` also attempts the joint projection
+LMI (γ minimised) and the change-of-variables LMI on the 54-state plant (``--time-limit``
+seconds per solve; on a 2-core machine they do not finish in minutes: see the closing notes
+of issue 14).  Prints a Markdown table with wall and CPU seconds (``time.process_time``:
+all threads of this process) and the load average.
 
 Run: ``python benchmarks/bench_lmi.py [--full] [--time-limit 600]``.
 """
@@ -54,25 +58,29 @@ def main(argv=None):
     rows = []
     for name, dp in plants().items():
         runs = [("Riccati sb10ad (γ_opt)", syn.hinf, {}),
-                ("Riccati sb10ad, 1.2 γ_opt", syn.hinf, {"suboptimality": 1.2})]
+                ("Riccati sb10ad, 1.02 γ_opt", syn.hinf, {"suboptimality": 1.02}),
+                ("two-step projection LMI at (1 + δ) γ_opt, verified", syn.hinf_lmi,
+                 {"decoupled": True, "time_limit": args.time_limit})]
         if name.startswith("compact") or args.full:
             runs += [("projection LMI (verified)", syn.hinf_lmi,
                       {"time_limit": args.time_limit}),
                      ("change-of-variables LMI, D_K = 0", syn.hinf_lmi,
                       {"strictly_proper": True, "time_limit": args.time_limit})]
         for label, fn, opts in runs:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             try:
                 r = fn(dp, **opts)
                 rows.append((label, name, f"{r.gamma:.5g}",
                              f"{r.solver.get('gamma_optimal', float('nan')):.5g}",
-                             f"{r.hinf:.5g}", f"{time.perf_counter() - t:.1f} s"))
+                             f"{r.hinf:.5g}", f"{time.perf_counter() - t:.1f} s",
+                             f"{time.process_time() - c:.1f} s", f"{os.getloadavg()[0]:.1f}"))
             except Exception as exc:  # noqa: BLE001 - a benchmark reports every failure
                 rows.append((label, name, "—", "—", f"failed: {str(exc)[:60]}",
-                             f"{time.perf_counter() - t:.1f} s"))
+                             f"{time.perf_counter() - t:.1f} s",
+                             f"{time.process_time() - c:.1f} s", f"{os.getloadavg()[0]:.1f}"))
             print(" | ".join(rows[-1]), flush=True)
     print("\n| method | plant (states) | γ claimed | γ optimal (method's) | ‖T_zw‖∞ achieved "
-          "| time |\n|---|---|---|---|---|---|")
+          "| wall | CPU | load |\n|---|---|---|---|---|---|---|---|")
     for r in rows:
         print("| " + " | ".join(r) + " |")
 

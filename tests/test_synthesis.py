@@ -258,3 +258,41 @@ def test_toy_lmi_equals_riccati():
     # within 2 % of the optimum, which sb10ad's bisection brackets from below
     assert ric.solver["gamma_optimal"] * (1 - 1e-3) <= lmi.hinf <= lmi.solver["gamma_star"] * 1.02
     assert lmi.solver["status"] == "optimal" and math.isfinite(lmi.hinf)
+
+
+def test_two_step_lmi_within_two_percent_of_riccati(compact_plant, compact_riccati):
+    """``decoupled=True`` (the route for the 54-state design plant, issue 14 item 2): γ₀ is
+    sb10ad's bisection bound, the projection LMIs at (1 + δ)γ₀ are solved filter side first,
+    then control side with R ⪰ S⁻¹; the controller is verified: stabilising, its achieved
+    norm within its claim, within 2 % of γ_opt and not below it."""
+    gopt = compact_riccati.solver["gamma_optimal"]
+    r = syn.hinf_lmi(compact_plant, decoupled=True)
+    assert r.solver["gamma_optimal"] == pytest.approx(gopt, rel=1e-12)
+    assert r.solver["max_closed_loop_real_part"] < 0
+    assert r.hinf <= r.gamma * (1 + 1e-3)
+    assert gopt * (1 - 1e-4) <= r.hinf <= gopt * 1.02
+    ok = r.solver["attempts"][-1]
+    assert ok["margin"] > 0 and [s["step"] for s in ok["solve"]["steps"]] == [
+        "filter margin", "filter S large", "control R, coupling"]
+
+
+def test_two_step_lmi_finds_nothing_below_the_optimum():
+    """The two-step LMIs are a sufficient condition: below the optimum γ (sb10ad's bound on
+    a 2-state plant) they have no strictly feasible point; above it they give a verified
+    controller."""
+    from aris_ctrl.design.lmi import decoupled_projection, hinf_decoupled
+    from aris_ctrl.design.scaling import scale_plant
+
+    P = _toy(unstable_hidden=False)
+    gopt = syn.hinf(_toy_dp(P)).solver["gamma_optimal"]
+    blocks = scale_plant(P, 1, 1, frequency=True).blocks()
+    try:
+        below = decoupled_projection(blocks, 0.97 * gopt).margin
+    except SynthesisError as exc:
+        assert exc.status == "infeasible" or exc.status.startswith("infeasible")
+    else:
+        assert below <= 0
+    K, g1, info = hinf_decoupled(P, 1, 1, gopt)
+    assert g1 == pytest.approx(gopt * (1 + info["delta"]), rel=1e-12)
+    assert info["hinf_check"] <= g1 * (1 + 1e-3) and info["hinf_check"] >= gopt * (1 - 1e-4)
+    assert hinf_norm(P.lft(K)) == pytest.approx(info["hinf_check"], rel=1e-6)

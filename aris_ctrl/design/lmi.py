@@ -73,7 +73,8 @@ import scipy.linalg
 from ..errors import SynthesisError
 from .scaling import ScaledPlant, balanced, scale_plant
 
-__all__ = ["ProjectionSolution", "projection_lmi", "controller_from_projection",
+__all__ = ["ProjectionSolution", "projection_lmi", "decoupled_projection",
+           "controller_from_projection", "hinf_decoupled",
            "hinf_projection", "null_basis", "closed_loop_hinf", "basic_lmi_solution",
            "design_plant_from_ss"]
 
@@ -118,12 +119,12 @@ def _sym(M):
     return (M + M.T) / 2
 
 
-def _solve(prob, time_limit: float):
+def _solve(prob, time_limit: float, attempts=({}, {"direct_solve_method": "qdldl"})):
     import cvxpy as cp
 
     t0 = time.perf_counter()
     err = None
-    for extra in ({}, {"direct_solve_method": "qdldl"}):
+    for extra in attempts:
         try:
             with warnings.catch_warnings():  # "inaccurate" is in the status, and verified
                 warnings.simplefilter("ignore", UserWarning)
@@ -157,6 +158,30 @@ class ProjectionSolution:
     info: dict = field(default_factory=dict)
 
 
+def _projected(blocks, R, S, g):
+    """The projected inequalities' blocks: ``[T11 T12; T12ᵀ −γI] ≺ 0`` (control side, in R)
+    and ``[U11 U12; U12ᵀ −γI] ≺ 0`` (filter side, in S), with T11, U11 affine in R, S, γ.
+
+    ``[N_R 0; 0 I]ᵀ M_R [N_R 0; 0 I]`` with ``M_R`` over (x, z, w), written blockwise.  The
+    off-diagonal block ``T12 = N_Rᵀ[B1; D11]`` is data: ``[T11 T12; T12ᵀ −γI] ≺ 0`` is
+    ``T11 + T12 T12ᵀ/γ ≺ 0``, so T12 is replaced by its rank-r factor ``U Σ`` (exact; drops
+    the noise inputs, which have no B1/D11 column, from this block — and the effort outputs,
+    which have no C1/D11 row, from the other)."""
+    A, B1, B2, C1, C2, D11, D12, D21, _D22 = blocks
+    n = A.shape[0]
+    NR = null_basis(np.hstack([B2.T, D12.T]))  # (n + nz) × kR
+    NS = null_basis(np.hstack([C2, D21]))  # (n + nw) × kS
+    NRx, NRz = NR[:n], NR[n:]
+    NSx, NSw = NS[:n], NS[n:]
+    T12 = _range_factor(NRx.T @ B1 + NRz.T @ D11)
+    U12 = _range_factor(NSx.T @ C1.T + NSw.T @ D11.T)
+    T11 = NRx.T @ (A @ R + R @ A.T) @ NRx + NRx.T @ R @ C1.T @ NRz + NRz.T @ C1 @ R @ NRx \
+        - g * (NRz.T @ NRz)
+    U11 = NSx.T @ (A.T @ S + S @ A) @ NSx + NSx.T @ S @ B1 @ NSw + NSw.T @ B1.T @ S @ NSx \
+        - g * (NSw.T @ NSw)
+    return T11, T12, U11, U12
+
+
 def projection_lmi(blocks, gamma: float | None = None, *, bound: float = 1e6,
                    penalty: float = 0.0,
                    eps: float = 1e-9, time_limit: float = 600.0) -> ProjectionSolution:
@@ -186,33 +211,18 @@ def projection_lmi(blocks, gamma: float | None = None, *, bound: float = 1e6,
     """
     import cvxpy as cp
 
-    A, B1, B2, C1, C2, D11, D12, D21, _D22 = blocks
-    n = A.shape[0]
-    NR = null_basis(np.hstack([B2.T, D12.T]))  # (n + nz) × kR
-    NS = null_basis(np.hstack([C2, D21]))  # (n + nw) × kS
+    n = blocks[0].shape[0]
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
     minimise = gamma is None
     g = cp.Variable() if minimise else float(gamma)
     tau = eps if minimise else cp.Variable()
-    NRx, NRz = NR[:n], NR[n:]
-    NSx, NSw = NS[:n], NS[n:]
-    # [N_R 0; 0 I]ᵀ M_R [N_R 0; 0 I] with M_R over (x, z, w), written blockwise.  The
-    # off-diagonal block T12 = N_Rᵀ[B1; D11] is data: [T11 T12; T12ᵀ −γI] ≺ 0 is
-    # T11 + T12 T12ᵀ/γ ≺ 0, so T12 is replaced by its rank-r factor U Σ (exact; drops the
-    # noise inputs, which have no B1/D11 column, from this block — and the effort outputs,
-    # which have no C1/D11 row, from the other)
-    T12 = _range_factor(NRx.T @ B1 + NRz.T @ D11)
-    U12 = _range_factor(NSx.T @ C1.T + NSw.T @ D11.T)
+    T11, T12, U11, U12 = _projected(blocks, R, S, g)
     rw, rz = T12.shape[1], U12.shape[1]
-    T11 = NRx.T @ (A @ R + R @ A.T) @ NRx + NRx.T @ R @ C1.T @ NRz + NRz.T @ C1 @ R @ NRx \
-        - g * (NRz.T @ NRz)
     LR = cp.bmat([[T11, T12], [T12.T, -g * np.eye(rw)]])
-    U11 = NSx.T @ (A.T @ S + S @ A) @ NSx + NSx.T @ S @ B1 @ NSw + NSw.T @ B1.T @ S @ NSx \
-        - g * (NSw.T @ NSw)
     LS = cp.bmat([[U11, U12], [U12.T, -g * np.eye(rz)]])
     I_n = np.eye(n)
-    sizes = [NR.shape[1] + rw, NS.shape[1] + rz, 2 * n]
+    sizes = [T11.shape[0] + rw, U11.shape[0] + rz, 2 * n]
     cons = [_sym(LR) << -tau * np.eye(sizes[0]), _sym(LS) << -tau * np.eye(sizes[1]),
             cp.bmat([[R, I_n], [I_n, S]]) >> tau * np.eye(2 * n)]
     if penalty:  # soft bound: γ + μ (tr R + tr S)/n  (no extra cones)
@@ -234,6 +244,89 @@ def projection_lmi(blocks, gamma: float | None = None, *, bound: float = 1e6,
     gam = float(g.value) if minimise else float(gamma)
     return ProjectionSolution(gamma=gam, R=_sym(R.value), S=_sym(S.value),
                               margin=float(tau if minimise else tau.value), info=info)
+
+
+#: Clarabel settings of the two-step LMIs: Ruiz equilibration off first.  On the 54-state
+#: design plant Clarabel's equilibration (its default) turns initial residuals of 0.3 / 0.06
+#: into 10 / 165 and the first step fails (NumericalError, step length 0); without it the
+#: iterations proceed.  The default settings are the fallback.
+DECOUPLED_ATTEMPTS = ({"equilibrate_enable": False}, {}, {"direct_solve_method": "qdldl"})
+
+
+def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
+                         filter_margin: float = 1e-2,
+                         time_limit: float = 600.0) -> ProjectionSolution:
+    """The projection LMIs at a fixed γ, solved in two steps: the filter side (S), then the
+    control side (R) with the coupling ``R ⪰ S⁻¹`` for that S.
+
+    The joint problem couples R and S only through ``[R I; I S] ⪰ 0``, a 2n × 2n cone that
+    dominates the interior-point cost (Clarabel's KKT system holds each cone's scaling as a
+    dense block of ``(size(size+1)/2)²`` entries: on the 54-state design plant 5886² for the
+    coupling against 2628² and 2211² for the projected inequalities at fixed γ).  Here only
+    n × n and projected cones appear:
+
+    1. ``max τ_S``: ``Φ_S(S) ⪯ −τ_S I``, ``τ_S I ⪯ S ⪯ bound·I``, ``τ_S ≤ 1``;
+    2. ``max t``: ``Φ_S(S) ⪯ −filter_margin·τ_S I``, ``t I ⪯ S ⪯ bound·I`` (S large, so
+       that ``S⁻¹ ⪯ I/t`` is small);
+    3. ``max τ``: ``Φ_R(R) ⪯ −τ I``, ``R − S⁻¹ ⪰ τ I``, ``R ⪯ bound·I``, ``τ ≤ 1``,
+
+    with ``Φ_R = T11 + T12 T12ᵀ/γ`` and ``Φ_S = U11 + U12 U12ᵀ/γ`` (:func:`_projected`, the
+    Schur complements at fixed γ).  ``R − S⁻¹ ⪰ τ I`` is the coupling with a margin.  Since
+    the constraint ``R ⪰ S⁻¹`` only weakens as S grows, the scheme would lose nothing with
+    the largest S of step 1's set; maximising its smallest eigenvalue is a scalarisation of
+    that, so the two-step problem can be infeasible where the joint one is not
+    (conservative): a negative τ says so, and the caller raises γ.
+
+    Returns
+    -------
+    ProjectionSolution
+        ``margin`` is τ (> 0: strictly feasible; ≤ 0: not found at this γ).
+
+    Raises
+    ------
+    SynthesisError
+        A solver failure, or no S at this γ (``τ_S ≤ 0``).
+    """
+    import cvxpy as cp
+
+    n = blocks[0].shape[0]
+    I_n = np.eye(n)
+    R = cp.Variable((n, n), symmetric=True)
+    S = cp.Variable((n, n), symmetric=True)
+    T11, T12, U11, U12 = _projected(blocks, R, S, float(gamma))
+    PhiR = _sym(T11 + T12 @ T12.T / gamma)
+    PhiS = _sym(U11 + U12 @ U12.T / gamma)
+    kR, kS = PhiR.shape[0], PhiS.shape[0]
+    info = {"lmi_sizes": [kS, kR, n], "steps": []}
+
+    def run(prob, what):
+        status, err, dt = _solve(prob, time_limit, DECOUPLED_ATTEMPTS)
+        info["steps"].append({"step": what, "status": status, "time": dt,
+                              "iterations": prob.solver_stats.num_iters
+                              if prob.solver_stats else None})
+        if status not in ("optimal", "optimal_inaccurate"):
+            raise SynthesisError(f"decoupled projection LMI ({what}, γ {gamma:.6g}): {status} "
+                                 f"({err or 'no solution'})", status=status,
+                                 method="hinf_lmi")
+
+    tS, t = cp.Variable(), cp.Variable()
+    run(cp.Problem(cp.Maximize(tS), [PhiS << -tS * np.eye(kS), S >> tS * I_n,
+                                     S << bound * I_n, tS <= 1.0]), "filter margin")
+    tSv = float(tS.value)
+    if not tSv > 0:
+        raise SynthesisError(f"decoupled projection LMI: no filter-side S at γ {gamma:.6g} "
+                             f"(margin {tSv:.3g})", status="infeasible", method="hinf_lmi")
+    run(cp.Problem(cp.Maximize(t), [PhiS << -filter_margin * tSv * np.eye(kS), S >> t * I_n,
+                                    S << bound * I_n]), "filter S large")
+    Sv = _sym(S.value)
+    Si = _sym(np.linalg.inv(Sv))
+    tau = cp.Variable()
+    run(cp.Problem(cp.Maximize(tau), [PhiR << -tau * np.eye(kR), R - Si >> tau * I_n,
+                                      R << bound * I_n, tau <= 1.0]), "control R, coupling")
+    info.update(filter_margin=tSv, s_min=float(t.value),
+                time=sum(st["time"] for st in info["steps"]))
+    return ProjectionSolution(gamma=float(gamma), R=_sym(R.value), S=Sv,
+                              margin=float(tau.value), info=info)
 
 
 def _cov_data(blocks, X, Y, gamma):
@@ -328,6 +421,41 @@ def closed_loop_hinf(P: ct.StateSpace, K: ct.StateSpace, nmeas: int, ncon: int):
     return mr, float(ct.system_norm(balanced(CL), p="inf", tol=1e-8, print_warning=False))
 
 
+def _retry(P, nmeas, ncon, sp, solve, g_base: float, delta: float, retries: int,
+           tol: float, info: dict, tag: dict):
+    """Build and verify a controller at ``γ₁ = (1 + δ) g_base``, δ doubling up to
+    ``retries`` times: ``solve(γ₁)`` gives a :class:`ProjectionSolution` on the scaled
+    plant ``sp`` (a margin ≤ 0: none found); the controller is rebuilt, mapped back and
+    checked on ``P`` (stable, norm ≤ (1 + tol) γ₁).  Every attempt goes into
+    ``info["attempts"]``.  Returns ``(K, γ₁)`` or ``(None, last attempt as text)``."""
+    d, last = delta, "no attempt"
+    for _ in range(retries + 1):
+        g1 = g_base * (1 + d)
+        attempt = {"delta": d, "gamma": g1, **tag}
+        try:
+            sol = solve(g1)
+            attempt.update(margin=sol.margin, solve=sol.info)
+            ok = sol.margin > 0
+            if ok:
+                Ks, rinfo = controller_from_projection(sp.blocks(), sol)
+                attempt.update(rinfo)
+                K = sp.controller(Ks)
+                mr, hn = closed_loop_hinf(P, K, nmeas, ncon)
+                attempt.update(max_closed_loop_real_part=mr, hinf_check=hn)
+                ok = mr < 0 and hn <= g1 * (1 + tol)
+        except (SynthesisError, np.linalg.LinAlgError) as exc:
+            attempt["error"] = str(exc)
+            ok = False
+        info["attempts"].append(attempt)
+        if ok:
+            info.update(status="optimal", delta=d, suboptimality=1 + d, margin=sol.margin,
+                        max_closed_loop_real_part=mr, hinf_check=hn)
+            return K, g1
+        last = str({k: v for k, v in attempt.items() if k != "solve"})
+        d *= 2
+    return None, last
+
+
 def hinf_projection(P: ct.StateSpace, nmeas: int, ncon: int, *, delta: float = 2.5e-3,
                     retries: int = 6, tol: float = 1e-3, bound: float = 1e4,
                     time_limit: float = 600.0, scaled: ScaledPlant | None = None,
@@ -406,30 +534,60 @@ def hinf_projection(P: ct.StateSpace, nmeas: int, ncon: int, *, delta: float = 2
         gstar = opt.gamma
         info["formulations"].append({**form, "phase1": opt.info, "gamma_star": gstar})
         info.update(gamma_star=gstar, gamma_optimal=gstar, omega0=sp.omega0, form=form)
-        d = delta
-        for _ in range(retries + 1):
-            g1 = gstar * (1 + d)
-            attempt = {"delta": d, "gamma": g1, **form}
-            try:
-                cen = projection_lmi(blocks, g1, **kw)
-                attempt.update(centring=cen.info, margin=cen.margin)
-                Ks, rinfo = controller_from_projection(blocks, cen)
-                attempt.update(rinfo)
-                K = sp.controller(Ks)
-                mr, hn = closed_loop_hinf(P, K, nmeas, ncon)
-                attempt.update(max_closed_loop_real_part=mr, hinf_check=hn)
-                ok = mr < 0 and hn <= g1 * (1 + tol)
-            except (SynthesisError, np.linalg.LinAlgError) as exc:
-                attempt["error"] = str(exc)
-                ok = False
-            info["attempts"].append(attempt)
-            if ok:
-                info.update(status="optimal", delta=d, suboptimality=1 + d,
-                            max_closed_loop_real_part=mr, hinf_check=hn,
-                            margin=attempt["margin"], time=time.perf_counter() - t0)
-                return K, g1, info
-            last = str({k_: v for k_, v in attempt.items() if k_ != "centring"})
-            d *= 2
+        K, out = _retry(P, nmeas, ncon, sp, lambda g1, b=blocks, k=kw: projection_lmi(b, g1, **k),
+                        gstar, delta, retries, tol, info, form)
+        if K is not None:
+            info["time"] = time.perf_counter() - t0
+            return K, out, info
+        last = out
     raise SynthesisError(f"hinf_lmi: no verified controller (γ* = {info.get('gamma_star')}; "
                          f"last attempt: {last})", gamma=info.get("gamma_star"),
                          status="reconstruction", method="hinf_lmi")
+
+
+def hinf_decoupled(P: ct.StateSpace, nmeas: int, ncon: int, gamma0: float, *,
+                   delta: float = 1e-2, retries: int = 4, tol: float = 1e-3,
+                   bound: float = 1e4, filter_margin: float = 1e-2,
+                   time_limit: float = 600.0):
+    """H∞ output feedback by the two-step projection LMIs (:func:`decoupled_projection`)
+    at ``γ₁ = (1 + δ) γ₀``, verified on ``P``.
+
+    ``γ₀`` is a lower bound of the optimum from elsewhere (sb10ad's bisection bound in
+    :func:`aris_ctrl.design.synthesis.hinf_lmi`): no γ is minimised, which is what makes
+    the method cheap enough for the 54-state design plant.  The controller is rebuilt from
+    (R, S) as in :func:`hinf_projection` (:func:`controller_from_projection`) and checked:
+    stable closed loop, H∞ norm (slycot ab13dd) at most ``(1 + tol) γ₁``.  When the two-step
+    problem has no strictly feasible point (τ ≤ 0) or the check fails, δ doubles (1 % →
+    2 % → … → 16 % with the defaults) before :class:`~aris_ctrl.errors.SynthesisError` is
+    raised.
+
+    Returns
+    -------
+    K : control.StateSpace
+        ``y → u`` for ``P``.
+    gamma : float
+        The γ₁ it was built for.
+    info : dict
+        ``gamma_optimal`` (= γ₀), ``delta``, ``attempts`` (per γ₁: the solve steps, statuses, times,
+        margins, the check), ``hinf_check``, ``max_closed_loop_real_part``.
+    """
+    t0 = time.perf_counter()
+    sp = scale_plant(P, nmeas, ncon, frequency=True)
+    blocks = sp.blocks()
+    if np.any(blocks[8] != 0):
+        raise SynthesisError("hinf_lmi: the design plant has D22 ≠ 0 (not supported)",
+                             method="hinf_lmi", status="D22")
+    info = {"solver": "cvxpy/CLARABEL (two-step projection form)", "n": P.nstates,
+            "gamma_optimal": float(gamma0), "omega0": sp.omega0, "attempts": []}
+    K, out = _retry(P, nmeas, ncon, sp,
+                    lambda g1: decoupled_projection(blocks, g1, bound=bound,
+                                                    filter_margin=filter_margin,
+                                                    time_limit=time_limit),
+                    gamma0, delta, retries, tol, info, {})
+    if K is not None:
+        info["time"] = time.perf_counter() - t0
+        return K, out, info
+    raise SynthesisError(f"hinf_lmi (two-step): no verified controller from γ₀ {gamma0:.6g} "
+                         f"up to {gamma0 * (1 + delta * 2 ** retries):.6g} (last attempt: "
+                         f"{out})",
+                         gamma=gamma0, status="reconstruction", method="hinf_lmi")

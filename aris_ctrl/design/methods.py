@@ -100,6 +100,9 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         Option("strictly_proper", "boolean", False, doc="force D_K = 0"),
         Option("coupling_margin", "number", 1e-2, positive=True,
                doc="[[X, I], [I, Y]] ⪰ margin·I"),
+        Option("decoupled", "boolean", False,
+               doc="γ₀ from sb10ad's bisection bound; the projection LMIs at (1 + δ)γ₀ in "
+                   "two steps (filter, then control side): large plants"),
         _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
     Method("hinf_lmi_state", False, (_TIME_LIMIT,),
            doc="H∞ state feedback by the bounded-real lemma"),

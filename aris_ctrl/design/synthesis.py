@@ -461,7 +461,7 @@ def hinf_lmi_state(dp: DesignPlant, gamma_slack: float = 5e-4, eps: float = 1e-8
 
 
 def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bool = False,
-             exact_gamma: bool = False, eps: float = 1e-8,
+             exact_gamma: bool = False, eps: float = 1e-8, decoupled: bool = False,
              time_limit: float = 600.0) -> SynthesisResult:
     """H∞ output feedback by LMIs.
 
@@ -472,6 +472,13 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
     failure); ``gamma`` is the γ the controller was built for, ``solver["gamma_star"]``
     (also ``"gamma_optimal"``) the LMI optimum.  ``coupling_margin``, ``exact_gamma`` and
     ``eps`` apply to the change-of-variables route only.
+
+    ``decoupled=True`` (for plants too large for the joint LMI, such as the 54-state design
+    plant) takes γ₀ from sb10ad's bisection bound (:func:`hinf`) and solves the projection
+    LMIs at ``(1 + δ)γ₀`` in two steps, filter side then control side with ``R ⪰ S⁻¹``
+    (:func:`aris_ctrl.design.lmi.hinf_decoupled`: n × n cones only, no γ minimised; δ from
+    1 % doubling to 16 %); the controller is checked on the plant; ``solver["gamma_optimal"]``
+    is sb10ad's bound.
 
     ``strictly_proper=True`` (``D_K = 0``) uses Scherer, Gahinet & Chilali's change of
     variables, the LMI of :func:`aris_ctrl.design.lmi_regions.region_output_feedback`
@@ -487,6 +494,14 @@ def hinf_lmi(dp: DesignPlant, coupling_margin: float = 1e-2, strictly_proper: bo
         reconstructed controller does not stabilise the plant.
     """
     t0 = time.perf_counter()
+    if decoupled and not strictly_proper:
+        from .lmi import hinf_decoupled
+
+        check_well_posed(dp, "hinf_lmi")
+        g0 = hinf(dp).solver["gamma_optimal"]
+        K, gam, info = hinf_decoupled(dp.P, dp.nmeas, dp.ncon, g0, time_limit=time_limit)
+        info["gamma_source"] = "slycot.sb10ad bisection bound"
+        return _finish(dp, "hinf_lmi", K, gam, t0, info, "inf")
     if not strictly_proper:
         from .lmi import hinf_projection
 
