@@ -296,3 +296,33 @@ def test_two_step_lmi_finds_nothing_below_the_optimum():
     assert g1 == pytest.approx(gopt * (1 + info["delta"]), rel=1e-12)
     assert info["hinf_check"] <= g1 * (1 + 1e-3) and info["hinf_check"] >= gopt * (1 - 1e-4)
     assert hinf_norm(P.lft(K)) == pytest.approx(info["hinf_check"], rel=1e-6)
+
+
+def test_two_step_lmi_takes_known_states_out_of_the_filter_side():
+    """A dynamic effort weight W(s) = 1 − 45/(s + 50) on u (one state, driven by u alone):
+    the controller knows that state, S is unbounded along it, and the two-step LMI takes it
+    out of S exactly (issue 14: on the 54-state plant the effort weight's 6 states made the
+    bounded LMI infeasible at 1.01 γ_opt).  The state is found, the completed S satisfies
+    the full filter-side inequality, and the controller is verified within 2 % of γ_opt."""
+    from aris_ctrl.design.lmi import decoupled_projection, hinf_decoupled, known_states
+    from aris_ctrl.design.scaling import scale_plant
+
+    T = _toy(unstable_hidden=False)
+    A = np.block([[T.A, np.zeros((2, 1))], [np.zeros((1, 2)), np.array([[-50.0]])]])
+    B1 = np.vstack([T.B[:, :1], [[0.0]]])
+    B2 = np.vstack([T.B[:, 1:], [[1.0]]])
+    C1 = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -45.0]])
+    C2 = np.hstack([T.C[2:], [[0.0]]])
+    D12 = np.array([[0.0], [1.0]])
+    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+              np.block([[np.zeros((2, 1)), D12], [T.D[2:, :1], np.zeros((1, 1))]]))
+    blocks = scale_plant(P, 1, 1, frequency=True).blocks()
+    assert known_states(blocks) == [2]
+    gopt = syn.hinf(_toy_dp(P)).solver["gamma_optimal"]
+    sol = decoupled_projection(blocks, 1.01 * gopt)
+    assert sol.margin > 0 and sol.info["full_filter_max_eig"] < 0
+    assert np.linalg.eigvalsh(np.block([[sol.R, np.eye(3)], [np.eye(3), sol.S]])).min() > 0
+    K, g1, info = hinf_decoupled(P, 1, 1, gopt)
+    assert info["attempts"][-1]["solve"]["known_states"] == [2]
+    assert gopt * (1 - 1e-4) <= info["hinf_check"] <= min(g1 * (1 + 1e-3), 1.02 * gopt)
+    assert hinf_norm(P.lft(K)) == pytest.approx(info["hinf_check"], rel=1e-6)

@@ -74,7 +74,7 @@ from ..errors import SynthesisError
 from .scaling import ScaledPlant, balanced, scale_plant
 
 __all__ = ["ProjectionSolution", "projection_lmi", "decoupled_projection",
-           "controller_from_projection", "hinf_decoupled",
+           "controller_from_projection", "hinf_decoupled", "known_states",
            "hinf_projection", "null_basis", "closed_loop_hinf", "basic_lmi_solution",
            "design_plant_from_ss"]
 
@@ -253,6 +253,23 @@ def projection_lmi(blocks, gamma: float | None = None, *, bound: float = 1e6,
 DECOUPLED_ATTEMPTS = ({"equilibrate_enable": False}, {}, {"direct_solve_method": "qdldl"})
 
 
+def known_states(blocks) -> list[int]:
+    """Indices of the states the controller knows exactly: driven by u alone and driving
+    nothing else (``B1``, ``C2`` zero there, ``A`` zero between them and the rest) — on
+    the ARIS design plant the effort weight's fast pole (6 states at 5027 rad/s).  Their
+    estimation error is zero, so the filter-side S is unbounded along them (module notes
+    of :func:`decoupled_projection`)."""
+    A, B1, _B2, _C1, C2, *_ = blocks
+    n = A.shape[0]
+    E = [i for i in range(n) if not B1[i].any() and not C2[:, i].any()]
+    while True:  # drop candidates coupled to the rest through A
+        O = np.setdiff1d(np.arange(n), E)
+        keep = [i for i in E if not A[O, i].any() and not A[i, O].any()]
+        if keep == E:
+            return E
+        E = keep
+
+
 def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
                          filter_margin: float = 1e-2,
                          time_limit: float = 600.0) -> ProjectionSolution:
@@ -277,6 +294,16 @@ def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
     that, so the two-step problem can be infeasible where the joint one is not
     (conservative): a negative τ says so, and the caller raises γ.
 
+    **Known states** (:func:`known_states`: driven by u alone, driving nothing) are taken out
+    of S exactly.  With ``S = diag(S_o, c I)`` the S-inequality's rows of those states carry
+    ``c(A_ee + A_eeᵀ)`` (negative definite: they are stable) and only ``C1e`` besides, so as
+    c → ∞ it becomes the S-inequality of the plant without them, and ``S⁻¹ → diag(S_o⁻¹, 0)``.
+    Steps 1–2 are solved on that smaller plant and step 3 with ``R ⪰ diag(S_o⁻¹, 0) + τI``;
+    S is then completed with ``c = 2/τ`` (raised tenfold until the full S-inequality and the
+    coupling hold strictly).  Without this, a bound on S caps ``S_ee`` while R must be
+    tiny there (the effort weight's large ``C1e``): on the 54-state plant the bounded joint
+    LMI has no strictly feasible point at 1.01 γ_opt (margin −1.2e-3, ``S ⪯ 10⁴ I``).
+
     Returns
     -------
     ProjectionSolution
@@ -290,14 +317,20 @@ def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
     import cvxpy as cp
 
     n = blocks[0].shape[0]
-    I_n = np.eye(n)
+    E = known_states(blocks)
+    O = np.setdiff1d(np.arange(n), E)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = blocks
+    blocks_o = (A[np.ix_(O, O)], B1[O], B2[O], C1[:, O], C2[:, O], D11, D12, D21, D22)
+    no = len(O)
+    I_n, I_o = np.eye(n), np.eye(no)
     R = cp.Variable((n, n), symmetric=True)
-    S = cp.Variable((n, n), symmetric=True)
-    T11, T12, U11, U12 = _projected(blocks, R, S, float(gamma))
+    S = cp.Variable((no, no), symmetric=True)
+    T11, T12, _, _ = _projected(blocks, R, np.zeros((n, n)), float(gamma))
+    _, _, U11, U12 = _projected(blocks_o, np.zeros((no, no)), S, float(gamma))
     PhiR = _sym(T11 + T12 @ T12.T / gamma)
     PhiS = _sym(U11 + U12 @ U12.T / gamma)
     kR, kS = PhiR.shape[0], PhiS.shape[0]
-    info = {"lmi_sizes": [kS, kR, n], "steps": []}
+    info = {"lmi_sizes": [kS, kR, n], "known_states": [int(i) for i in E], "steps": []}
 
     def run(prob, what):
         status, err, dt = _solve(prob, time_limit, DECOUPLED_ATTEMPTS)
@@ -310,23 +343,38 @@ def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
                                  method="hinf_lmi")
 
     tS, t = cp.Variable(), cp.Variable()
-    run(cp.Problem(cp.Maximize(tS), [PhiS << -tS * np.eye(kS), S >> tS * I_n,
-                                     S << bound * I_n, tS <= 1.0]), "filter margin")
+    run(cp.Problem(cp.Maximize(tS), [PhiS << -tS * np.eye(kS), S >> tS * I_o,
+                                     S << bound * I_o, tS <= 1.0]), "filter margin")
     tSv = float(tS.value)
     if not tSv > 0:
         raise SynthesisError(f"decoupled projection LMI: no filter-side S at γ {gamma:.6g} "
                              f"(margin {tSv:.3g})", status="infeasible", method="hinf_lmi")
-    run(cp.Problem(cp.Maximize(t), [PhiS << -filter_margin * tSv * np.eye(kS), S >> t * I_n,
-                                    S << bound * I_n]), "filter S large")
-    Sv = _sym(S.value)
-    Si = _sym(np.linalg.inv(Sv))
+    run(cp.Problem(cp.Maximize(t), [PhiS << -filter_margin * tSv * np.eye(kS), S >> t * I_o,
+                                    S << bound * I_o]), "filter S large")
+    So = _sym(S.value)
+    Si = np.zeros((n, n))
+    Si[np.ix_(O, O)] = _sym(np.linalg.inv(So))
     tau = cp.Variable()
     run(cp.Problem(cp.Maximize(tau), [PhiR << -tau * np.eye(kR), R - Si >> tau * I_n,
                                       R << bound * I_n, tau <= 1.0]), "control R, coupling")
+    Rv, margin = _sym(R.value), float(tau.value)
+    Sv = np.zeros((n, n))
+    Sv[np.ix_(O, O)] = So
+    if E and margin > 0:  # complete S on the known states
+        for k in range(8):
+            c = 2.0 / margin * 10.0 ** k
+            Sv[E, E] = c
+            _, _, U11f, U12f = _projected(blocks, np.zeros((n, n)), Sv, float(gamma))
+            phis = float(np.linalg.eigvalsh(_sym(U11f + U12f @ U12f.T / gamma)).max())
+            coup = float(np.linalg.eigvalsh(np.block([[Rv, I_n], [I_n, Sv]])).min())
+            if phis < 0 and coup > 0:
+                break
+        else:
+            margin = -abs(margin)  # no completion found: not strictly feasible
+        info.update(known_state_c=c, full_filter_max_eig=phis)
     info.update(filter_margin=tSv, s_min=float(t.value),
                 time=sum(st["time"] for st in info["steps"]))
-    return ProjectionSolution(gamma=float(gamma), R=_sym(R.value), S=Sv,
-                              margin=float(tau.value), info=info)
+    return ProjectionSolution(gamma=float(gamma), R=Rv, S=Sv, margin=margin, info=info)
 
 
 def _cov_data(blocks, X, Y, gamma):
