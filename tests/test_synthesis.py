@@ -301,9 +301,9 @@ def test_two_step_lmi_finds_nothing_below_the_optimum():
 def test_two_step_lmi_takes_known_states_out_of_the_filter_side():
     """A dynamic effort weight W(s) = 1 − 45/(s + 50) on u (one state, driven by u alone):
     the controller knows that state, S is unbounded along it, and the two-step LMI takes it
-    out of S exactly (issue 14: on the 54-state plant the effort weight's 6 states made the
-    bounded LMI infeasible at 1.01 γ_opt).  The state is found, the completed S satisfies
-    the full filter-side inequality, and the controller is verified within 2 % of γ_opt."""
+    out of S exactly (on the 54-state plant: the effort weight's 6 fast states).  The state
+    is found, the completed S satisfies the full filter-side inequality, and the controller
+    is verified within 2 % of γ_opt."""
     from aris_ctrl.design.lmi import decoupled_projection, hinf_decoupled, known_states
     from aris_ctrl.design.scaling import scale_plant
 

@@ -45,6 +45,17 @@ stabilises: the Intel/AMD difference of issue 14.  Here:
    ``retries`` times, from 0.25 %: 0.5 %, 1 %, … 16 %), and only then is
    :class:`~aris_ctrl.errors.SynthesisError` raised.
 
+Large plants: the two-step form (:func:`hinf_decoupled`, ``hinf_lmi(decoupled=True)``)
+------------------------------------------------------------------------------------
+On ``hinf_default``'s 54-state design plant the joint problem above costs about 19 CPU-s
+per Clarabel iteration (the 2n × 2n coupling cone: Clarabel keeps each cone's scaling as a
+dense block of (size(size+1)/2)² entries, 5886² here) and 25–40 iterations, and with
+Clarabel's default equilibration its first step fails (NumericalError).  At a fixed
+``γ₁ = (1 + δ) γ₀`` (γ₀ from sb10ad) the LMIs are solved filter side first, then control
+side with ``R ⪰ S⁻¹`` (:func:`decoupled_projection`): n × n and projected cones only, about
+3 CPU-s per iteration there.  States the controller knows exactly (:func:`known_states`)
+are taken out of S.
+
 References
 ----------
 .. [1] P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H∞ control",
@@ -300,9 +311,10 @@ def decoupled_projection(blocks, gamma: float, *, bound: float = 1e4,
     c → ∞ it becomes the S-inequality of the plant without them, and ``S⁻¹ → diag(S_o⁻¹, 0)``.
     Steps 1–2 are solved on that smaller plant and step 3 with ``R ⪰ diag(S_o⁻¹, 0) + τI``;
     S is then completed with ``c = 2/τ`` (raised tenfold until the full S-inequality and the
-    coupling hold strictly).  Without this, a bound on S caps ``S_ee`` while R must be
-    tiny there (the effort weight's large ``C1e``): on the 54-state plant the bounded joint
-    LMI has no strictly feasible point at 1.01 γ_opt (margin −1.2e-3, ``S ⪯ 10⁴ I``).
+    coupling hold strictly).  This is exact and makes the filter-side cones smaller (72 → 66
+    on the 54-state plant); it is not what limits that plant: there the bounded problem
+    (``R, S ⪯ 10⁴ I``) has no strictly feasible point at 1.01 γ_opt with or without it
+    (τ = −1.07e-3 and −1.09e-3; the joint LMI: −1.17e-3).
 
     Returns
     -------
