@@ -3,12 +3,14 @@
 Plants: the 18-state compact plant of ``tests/test_synthesis.py`` (constant performance
 weight) and ``designs/hinf_default.toml``'s 54-state plant (built as
 :func:`aris_ctrl.io.gains.run_design` does: the weighted generalized plant, 30 w, 18 z,
-12 y, 6 u).  On both: sb10ad at γ_opt and 1.02 γ_opt, and the two-step projection LMI at
-(1 + δ)·γ_opt (``hinf_lmi(decoupled=True)``).  ``--full`` also attempts the joint projection
-LMI (γ minimised) and the change-of-variables LMI on the 54-state plant (``--time-limit``
-seconds per solve; on a 2-core machine they do not finish in minutes: see the closing notes
-of issue 14).  Prints a Markdown table with wall and CPU seconds (``time.process_time``:
-all threads of this process) and the load average.
+12 y, 6 u).  On both: sb10ad at γ_opt and 1.02 γ_opt; on the compact plant the LMIs (joint
+projection form, change of variables, and the two-step projection LMI at (1 + δ)·γ_opt,
+``hinf_lmi(decoupled=True)``).  ``--full`` runs the LMIs on the 54-state plant too
+(``--time-limit`` seconds per solve): on a 2-core machine at load ~10 each two-step attempt
+takes about 15 min and the joint one about 35 min, and none has found a strictly feasible
+point there (``benchmarks/RESULTS.md``, issue 14 item 2).  Prints a Markdown table with
+wall and CPU seconds (``time.process_time``: all threads of this process) and the load
+average.
 
 Run: ``python benchmarks/bench_lmi.py [--full] [--time-limit 600]``.
 """
@@ -58,11 +60,11 @@ def main(argv=None):
     rows = []
     for name, dp in plants().items():
         runs = [("Riccati sb10ad (γ_opt)", syn.hinf, {}),
-                ("Riccati sb10ad, 1.02 γ_opt", syn.hinf, {"suboptimality": 1.02}),
-                ("two-step projection LMI at (1 + δ) γ_opt, verified", syn.hinf_lmi,
-                 {"decoupled": True, "time_limit": args.time_limit})]
+                ("Riccati sb10ad, 1.02 γ_opt", syn.hinf, {"suboptimality": 1.02})]
         if name.startswith("compact") or args.full:
-            runs += [("projection LMI (verified)", syn.hinf_lmi,
+            runs += [("two-step projection LMI at (1 + δ) γ_opt, verified", syn.hinf_lmi,
+                      {"decoupled": True, "time_limit": args.time_limit}),
+                     ("projection LMI (verified)", syn.hinf_lmi,
                       {"time_limit": args.time_limit}),
                      ("change-of-variables LMI, D_K = 0", syn.hinf_lmi,
                       {"strictly_proper": True, "time_limit": args.time_limit})]
