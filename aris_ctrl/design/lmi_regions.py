@@ -89,7 +89,7 @@ from .scaling import ScaledPlant, scale_plant
 
 __all__ = ["PoleRegion", "LMIResult", "region_state_feedback", "region_output_feedback",
            "multi_model_state_feedback", "multi_model_output_feedback", "common_certificate",
-           "mixed_h2_hinf_state_feedback", "scale_like", "closed_loop_norm"]
+           "mixed_h2_hinf_state_feedback", "scale_like", "closed_loop_norm", "H2Channel"]
 
 
 # --------------------------------------------------------------------------- regions
@@ -189,6 +189,77 @@ class PoleRegion:
             r = self.omega_max
             out.append(_sym(cp.bmat([[-r * X, AX], [AX.T, -r * X]])) << -margin * np.eye(2 * n))
         return out
+
+
+@dataclass(frozen=True)
+class H2Channel:
+    """The H2 channel of a mixed H2/H∞ design: exogenous inputs and performance outputs by
+    signal name (``[synthesis.h2_channel]``; None: the design's default).
+
+    Attributes
+    ----------
+    inputs : tuple of str or None
+        Names of ``w`` signals (the design plant's ``w_names``).
+    outputs : tuple of str or None
+        Names of ``z`` signals (``z_names``).
+    """
+
+    inputs: tuple | None = None
+    outputs: tuple | None = None
+
+    @classmethod
+    def from_table(cls, table: dict, path=None) -> H2Channel:
+        """The channel of a design file's ``[synthesis.h2_channel]`` table (keys ``inputs``
+        and ``outputs``, each an optional non-empty list of signal names).
+
+        Raises
+        ------
+        DesignFileError
+            Naming the file, the table and the key.
+        """
+        where = "synthesis.h2_channel"
+        known = {"inputs", "outputs"}
+        vals = {}
+        for k, v in table.items():
+            if k not in known:
+                raise DesignFileError(path or "<design>", where, k,
+                                      f"one of {', '.join(sorted(known))}")
+            if (not isinstance(v, list) or not v
+                    or not all(isinstance(x, str) and x for x in v) or len(set(v)) != len(v)):
+                raise DesignFileError(path or "<design>", where, k,
+                                      f"a non-empty list of distinct signal names, got {v!r}")
+            vals[k] = tuple(v)
+        return cls(**vals)
+
+    def indices(self, w_names, z_names, D11: np.ndarray, default_inputs) -> tuple[list, list]:
+        """Indices into ``w`` and ``z``.  Default inputs: ``default_inputs`` (names); default
+        outputs: every ``z`` with no direct feedthrough from the inputs (``D11`` rows zero
+        there: an H2 norm is finite only without one).
+
+        Raises
+        ------
+        SynthesisError
+            A name the design plant does not have, or an empty default channel.
+        """
+        def pick(names, known, what):
+            miss = [x for x in names if x not in known]
+            if miss:
+                raise SynthesisError(f"h2_channel: {what} {', '.join(miss)} not in the design "
+                                     f"plant (it has {', '.join(known)})", status="h2_channel",
+                                     method="h2_hinf_lmi_state")
+            return [list(known).index(x) for x in names]
+
+        wi = pick(self.inputs if self.inputs is not None else tuple(default_inputs),
+                  tuple(w_names), "inputs")
+        if self.outputs is not None:
+            zi = pick(self.outputs, tuple(z_names), "outputs")
+        else:
+            zi = [i for i in range(len(z_names)) if not np.any(D11[i, wi] != 0)]
+        if not wi or not zi:
+            raise SynthesisError("h2_channel: the H2 channel is empty (inputs "
+                                 f"{wi}, outputs {zi})", status="h2_channel",
+                                 method="h2_hinf_lmi_state")
+        return wi, zi
 
 
 def _sym(M):
@@ -531,14 +602,35 @@ def _cov_reconstruct(blocks, X, Y, Ah, Bh, Ch, Dk):
 def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
                            region: PoleRegion | None, *, coupling_margin: float = 1e-2,
                            bound: float = 1e6, eps: float = 1e-8,
-                           time_limit: float = 600.0) -> LMIResult:
+                           strictly_proper: bool = False, exact_gamma: bool = False,
+                           time_limit: float = 600.0,
+                           method: str = "region_output_feedback") -> LMIResult:
     """H∞ output feedback with the closed-loop poles in ``region`` (Scherer, Gahinet &
-    Chilali's change of variables, common Lyapunov matrix: conservative).
+    Chilali's change of variables, common Lyapunov matrix: conservative).  With
+    ``region=None`` this is the plain change-of-variables H∞ LMI ([4]_ of
+    :mod:`aris_ctrl.design.lmi`), which :func:`aris_ctrl.design.synthesis.hinf_lmi` uses
+    for ``strictly_proper=True``.
+
+    Variables X, Y (n × n, symmetric), Â, B̂, Ĉ, D̂ and γ; with ``D22 = 0``::
+
+        [ AY+YAᵀ+B2Ĉ+ĈᵀB2ᵀ   *                    *                 *  ]
+        [ Â+(A+B2D̂C2)ᵀ       AᵀX+XA+B̂C2+C2ᵀB̂ᵀ    *                 *  ]  ≺ 0.
+        [ (B1+B2D̂D21)ᵀ       (XB1+B̂D21)ᵀ          −γI               *  ]
+        [ C1Y+D12Ĉ           C1+D12D̂C2            D11+D12D̂D21      −γI ]
 
     The coupling is tightened to ``[Y βI; βI X] ⪰ 0``, ``β = 1 + coupling_margin``, so that
     ``I − XY`` stays invertible; ``X, Y ⪯ bound·I``.  The controller is checked on ``P``:
     poles and achieved norm are computed, ``info["in_region"]`` says whether the poles of
     the actual closed loop are in the region.
+
+    Parameters
+    ----------
+    strictly_proper : bool
+        ``D̂ = D_K = 0``.
+    exact_gamma : bool
+        Also solve with ``β = 1`` first: the LMI optimum γ*, ``info["gamma_star"]``.
+    method : str
+        The method named in errors.
 
     Raises
     ------
@@ -552,13 +644,13 @@ def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
     blocks = sp.blocks()
     A, B1, B2, C1, C2, D11, D12, D21, D22 = blocks
     if np.any(D22 != 0):
-        raise SynthesisError("region_output_feedback: D22 ≠ 0 is not supported",
-                             status="D22", method="region_output_feedback")
+        raise SynthesisError(f"{method}: the design plant has D22 ≠ 0 (not supported)",
+                             status="D22", method=method)
     n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((n, n), symmetric=True)
-    Ah, Bh, Ch, Dh = (cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n)),
-                      cp.Variable((nu, ny)))
+    Ah, Bh, Ch = cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n))
+    Dh = np.zeros((nu, ny)) if strictly_proper else cp.Variable((nu, ny))
     g = cp.Variable()
     I_n = np.eye(n)
     AY = A @ Y + B2 @ Ch
@@ -571,26 +663,38 @@ def region_output_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
     M43 = D11 + D12 @ Dh @ D21
     L = cp.bmat([[AY + AY.T, M21.T, M31.T, M41.T], [M21, AX + AX.T, M32.T, M42.T],
                  [M31, M32, -g * np.eye(nw), M43.T], [M41, M42, M43, -g * np.eye(nz)]])
-    beta = 1.0 + coupling_margin
     Pt = cp.bmat([[Y, I_n], [I_n, X]])
-    cons = [_sym(L) << -eps * np.eye(2 * n + nw + nz),
-            _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> 0,
-            X << bound * I_n, Y << bound * I_n]
+    rest = [X << bound * I_n, Y << bound * I_n]
     if region is not None:
         Acal = cp.bmat([[AY, A + B2 @ Dh @ C2], [Ah, AX]])
-        cons += region.scaled(sp.omega0).constraints(_sym(Pt), Acal, eps)
-    prob = cp.Problem(cp.Minimize(g), cons)
-    info = _solve(prob, time_limit)
-    _ok(info, "region_output_feedback", "region_output_feedback")
+        rest += region.scaled(sp.omega0).constraints(_sym(Pt), Acal, eps)
+
+    def cons(beta):
+        return [_sym(L) << -eps * np.eye(2 * n + nw + nz),
+                _sym(cp.bmat([[Y, beta * I_n], [beta * I_n, X]])) >> 0, *rest]
+
+    gamma_star = None
+    if exact_gamma:  # the LMI optimum itself, without the coupling margin
+        first = _solve(cp.Problem(cp.Minimize(g), cons(1.0)), time_limit)
+        if first["status"] in ("optimal", "optimal_inaccurate") and g.value is not None:
+            gamma_star = float(g.value)
+    beta = 1.0 + coupling_margin
+    info = _solve(cp.Problem(cp.Minimize(g), cons(beta)), time_limit)
+    if info["status"] not in ("optimal", "optimal_inaccurate") or X.value is None:
+        raise SynthesisError(f"{method}: the LMI is {info['status']} ({info})",
+                             gamma=gamma_star, status=info["status"], method=method)
     Ks, condN = _cov_reconstruct(blocks, _sym(X.value), _sym(Y.value), Ah.value, Bh.value,
-                                 Ch.value, Dh.value)
+                                 Ch.value, np.zeros((nu, ny)) if strictly_proper else Dh.value)
     K = sp.controller(Ks)
     ev, hn = closed_loop_norm(P, K, nmeas, ncon)
     if not ev.real.max() < 0:
-        raise SynthesisError(f"region_output_feedback: the controller does not stabilise the "
+        raise SynthesisError(f"{method}: the controller does not stabilise the "
                              f"plant (largest real part {ev.real.max():.3g}, γ {g.value})",
-                             status="reconstruction", method="region_output_feedback")
-    info.update(omega0=sp.omega0, cond_N=condN, beta=beta, time_total=time.perf_counter() - t0)
+                             gamma=float(g.value), status="reconstruction", method=method)
+    info.update(omega0=sp.omega0, cond_N=condN, beta=beta, n=n, lmi_size=2 * n + nw + nz,
+                time_total=time.perf_counter() - t0)
+    if gamma_star is not None:
+        info["gamma_star"] = gamma_star
     if region is not None:
         info["region"] = [region.figures(ev)]
         info["in_region"] = [region.contains(ev, rtol=1e-4)]

@@ -100,6 +100,9 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         Option("strictly_proper", "boolean", False, doc="force D_K = 0"),
         Option("coupling_margin", "number", 1e-2, positive=True,
                doc="[[X, I], [I, Y]] ⪰ margin·I"),
+        Option("decoupled", "boolean", False,
+               doc="γ₀ from sb10ad's bisection bound; the projection LMIs at (1 + δ)γ₀ in "
+                   "two steps (filter, then control side): large plants"),
         _TIME_LIMIT), doc="H∞ output feedback by LMIs (cvxpy + Clarabel)"),
     Method("hinf_lmi_state", False, (_TIME_LIMIT,),
            doc="H∞ state feedback by the bounded-real lemma"),
@@ -111,6 +114,16 @@ REGISTRY: dict[str, Method] = {m.name: m for m in (
         _TIME_LIMIT),
         doc="H∞ output feedback with regional pole placement (Chilali–Gahinet LMI regions, "
             "common Lyapunov matrix; aris_ctrl.design.lmi_regions)"),
+    Method("h2_hinf_lmi_state", False, (
+        Option("hinf_bound", "number", 0.0, minimum=0.0,
+               doc="bound on ‖T_zw‖∞ of the whole w → z (0: none, the H2-optimal gain)"),
+        Option("h2_channel", "table", None,
+               doc="[synthesis.h2_channel]: inputs, outputs — lists of w and z signal "
+                   "names of the H2 channel (default: the stator accelerations → every z "
+                   "without feedthrough from them)"),
+        _TIME_LIMIT),
+        doc="mixed H2/H∞ state feedback (Khargonekar–Rotea LMIs, one Lyapunov matrix; "
+            "aris_ctrl.design.lmi_regions)"),
     # ---- end LMI-only designs ----------------------------------------------------------
     Method("classical", True, _CLASSICAL,
            doc="classical: acceleration feedback + blended velocity + relative position "
