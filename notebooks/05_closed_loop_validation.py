@@ -25,7 +25,9 @@
 # axes, 60 s of broadband); here a shorter version, step by step.  (This notebook used the
 # H∞ design until it became a loop-shaping design with wide margins over the uncertainty box,
 # which gives up the 10-Hz roll target — −53 dB, see the design file; the retuned LQG design
-# gives it up too, −49 dB, for the same reason: the delay over the uncertainty box.)
+# gives it up too, −49 dB: its crossover sits near 20 Hz so that two extra samples of delay
+# cost little, and a loop rolled off that early cannot also reach −60 dB at 10 Hz —
+# benchmarks/roll_10hz_bound.py finds that a second-order roll-off with lead would.)
 
 # %%
 import tempfile
