@@ -368,7 +368,13 @@ def child_job(form: str) -> dict:
 
 
 def _run_child(kind: str, form: str, extra=(), timeout: float = 1800.0) -> dict:
-    cmd = [sys.executable, __file__, "--child", kind, form, *extra]
+    return run_script_child(__file__, [kind, form, *extra], timeout)
+
+
+def run_script_child(script, args, timeout: float = 1800.0) -> dict:
+    """``python SCRIPT --child ARGS…`` in a fresh process (one BLAS thread): the JSON object
+    it prints last, or ``{"error": …}`` (time-out, or the last line of its stderr)."""
+    cmd = [sys.executable, str(script), "--child", *args]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
                            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})

@@ -29,7 +29,6 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -220,16 +219,9 @@ def child_job(form: str, loop: str, out_dir: str) -> dict:
 
 
 def _run_child(args, timeout: float = 1800.0) -> dict:
-    cmd = [sys.executable, __file__, "--child", *args]
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                           env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
-    except subprocess.TimeoutExpired:
-        return {"error": f"not finished in {timeout:.0f} s"}
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            return json.loads(line)
-    return {"error": (p.stderr.strip().splitlines() or ["no output"])[-1][:300]}
+    from benchmarks.bench_formulations import run_script_child
+
+    return run_script_child(__file__, args, timeout)
 
 
 def _merits_difference(a: Path, b: Path) -> dict:

@@ -21,17 +21,7 @@ from aris_ctrl.io.controller_c import export_controller_c
 from aris_ctrl.mechanics.plant import OUTPUT_NAMES
 from aris_ctrl.numerics import codegen
 
-
-def _have_compiler() -> bool:
-    old = os.environ.pop("ARIS_CTRL_COMPILE", None)
-    try:
-        return codegen.compiler() is not None
-    finally:
-        if old is not None:
-            os.environ["ARIS_CTRL_COMPILE"] = old
-
-
-pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
+pytestmark = pytest.mark.skipif(codegen.installed_compiler() is None, reason="no C compiler")
 
 RNG = np.random.default_rng(8)
 

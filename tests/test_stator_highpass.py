@@ -31,16 +31,21 @@ def test_highpass_rolls_the_stator_level_off_below_its_corner(nominal_plant, nom
                                    atol=1e-9 * np.abs(Hf[:, 6:12]).max())
 
 
-def test_highpass_key_is_checked(tmp_path):
+def _disturbance_fault(tmp_path, lines: str, key: str) -> None:
+    """hinf_default.toml with ``lines`` added to its [disturbance] is refused, naming
+    ``[disturbance] key``."""
     text = (designs_dir() / "hinf_default.toml").read_text()
     text = text.replace('model = "../models/', f'model = "{designs_dir().parent}/models/', 1)
-    assert load_design(designs_dir() / "hinf_default.toml").disturbance.stator_highpass_hz == 0
     f = tmp_path / "d.toml"
-    f.write_text(text.replace("direct_torque = 1e-3", "direct_torque = 1e-3\n"
-                              "stator_highpass_hz = -1.0", 1))
+    f.write_text(text.replace("direct_torque = 1e-3", f"direct_torque = 1e-3\n{lines}", 1))
     with pytest.raises(DesignFileError) as e:
         load_design(f)
-    assert e.value.table == "disturbance" and e.value.key == "stator_highpass_hz"
+    assert e.value.table == "disturbance" and e.value.key == key
+
+
+def test_highpass_key_is_checked(tmp_path):
+    assert load_design(designs_dir() / "hinf_default.toml").disturbance.stator_highpass_hz == 0
+    _disturbance_fault(tmp_path, "stator_highpass_hz = -1.0", "stator_highpass_hz")
 
 
 def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant,
@@ -94,11 +99,5 @@ def test_highpass_floor_is_the_level_at_dc_and_the_estimators_leak(nominal_plant
 
 
 def test_highpass_floor_key_is_checked(tmp_path):
-    text = (designs_dir() / "hinf_default.toml").read_text()
-    text = text.replace('model = "../models/', f'model = "{designs_dir().parent}/models/', 1)
-    f = tmp_path / "d.toml"
-    f.write_text(text.replace("direct_torque = 1e-3", "direct_torque = 1e-3\n"
-                              "stator_highpass_hz = 0.05\nstator_highpass_floor = 1.0", 1))
-    with pytest.raises(DesignFileError) as e:
-        load_design(f)
-    assert e.value.table == "disturbance" and e.value.key == "stator_highpass_floor"
+    _disturbance_fault(tmp_path, "stator_highpass_hz = 0.05\nstator_highpass_floor = 1.0",
+                       "stator_highpass_floor")

@@ -15,17 +15,7 @@ import pytest
 from aris_ctrl.numerics import codegen
 from aris_ctrl.numerics.stepper import compile_run
 
-
-def _have_compiler() -> bool:
-    old = os.environ.pop("ARIS_CTRL_COMPILE", None)  # the suite switches compiling off
-    try:
-        return codegen.compiler() is not None
-    finally:
-        if old is not None:
-            os.environ["ARIS_CTRL_COMPILE"] = old
-
-
-pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
+pytestmark = pytest.mark.skipif(codegen.installed_compiler() is None, reason="no C compiler")
 
 
 @pytest.fixture(autouse=True)

@@ -297,13 +297,7 @@ def _chunk_end(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
     jj = i + 1
     while jj < j and abs((t_grid[jj + 1] - t_grid[jj]) - dt0) <= 1e-9 * max(1.0, dt0):
         jj += 1
-    j = jj
-    inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
-    if inside:
-        j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))
-        if t_grid[j] > min(inside) and j > i + 1:
-            j -= 1
-    return j
+    return _before_break(t_grid, i, jj, breaks)
 
 
 def _chunk_end_vectorized(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int:
@@ -313,7 +307,13 @@ def _chunk_end_vectorized(t_grid: np.ndarray, i: int, chunk: int, breaks) -> int
     dt0 = t_grid[i + 1] - t_grid[i]
     steps = np.diff(t_grid[i + 1:j + 1])  # steps[m]: the step after index i + 1 + m
     uneven = np.flatnonzero(np.abs(steps - dt0) > 1e-9 * max(1.0, dt0))
-    j = i + 1 + (int(uneven[0]) if len(uneven) else len(steps))
+    return _before_break(t_grid, i, i + 1 + (int(uneven[0]) if len(uneven) else len(steps)),
+                         breaks)
+
+
+def _before_break(t_grid: np.ndarray, i: int, j: int, breaks) -> int:
+    """``j``, or the last output index before the first signal breakpoint inside
+    ``(t_grid[i], t_grid[j])`` (at least ``i + 1``)."""
     inside = [b for b in breaks if t_grid[i] < b < t_grid[j]]
     if inside:
         j = max(i + 1, int(np.searchsorted(t_grid, min(inside), side="left")))

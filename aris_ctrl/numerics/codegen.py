@@ -68,6 +68,7 @@ __all__ = [
     "compile_library",
     "compiler",
     "default_cache_dir",
+    "installed_compiler",
     "library_path",
 ]
 
@@ -113,8 +114,12 @@ def compile_enabled() -> bool:
 def compiler() -> str | None:
     """The C compiler to use: ``$CC`` if set (and found), else ``cc``, ``gcc`` or ``clang``
     on the PATH; None when there is none (or ``ARIS_CTRL_COMPILE=0``)."""
-    if not compile_enabled():
-        return None
+    return installed_compiler() if compile_enabled() else None
+
+
+def installed_compiler() -> str | None:
+    """The C compiler :func:`compiler` would use, whether or not ``ARIS_CTRL_COMPILE``
+    switches compiled code off (e.g. to tell "no compiler" from "switched off")."""
     cc = os.environ.get("CC")
     if cc:
         return shutil.which(cc.split()[0])
