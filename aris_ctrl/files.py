@@ -246,6 +246,21 @@ class TomlReader:
             return int(v)
         return self.scale(v, dimension)
 
+    def frequencies(self, tab, table, key, default=None, *, nonempty: bool = False) -> tuple:
+        """A list of positive finite frequencies (Hz) as a tuple of floats; ``default`` when
+        absent (an error when absent without one); ``nonempty``: at least one."""
+        if key not in tab:
+            if default is None:
+                self.fail(table, key, "missing (required)")
+            return tuple(default)
+        v = tab[key]
+        what = ("a non-empty list" if nonempty else "a list") + " of positive frequencies, Hz"
+        if (not isinstance(v, list) or (nonempty and not v)
+                or any(isinstance(f, bool) or not isinstance(f, int | float)
+                       or not (f > 0 and math.isfinite(f)) for f in v)):
+            self.fail(table, key, f"{what}, got {toml_repr(v)}")
+        return tuple(float(f) for f in v)
+
     def array(self, tab, table, key, shape, default=None, *, dimension: str | None = None):
         """An array of ``shape`` finite numbers in internal units."""
         if key not in tab:

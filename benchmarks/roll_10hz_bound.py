@@ -27,10 +27,16 @@ What it found (2026-12-18): with ``robust_default``'s first-order roll-off the b
 full model).  It is the structure, not the delay: a loop rolled off at second order from
 ~3.6 Hz with lead zeros at 31 and 150 Hz (conditionally stable, crossover 33–63 Hz,
 |L(10 Hz)| ≈ 11) meets −60 dB at every corner with 3.0 dB to spare and α ≥ 0.306 (nominal α
-1.18), checked on 81 members with a degree-8 Padé delay and ``control.disk_margins``.  That
-shaping is not in :mod:`aris_ctrl.design.classical` yet, and the single-axis model ignores
-the cross-axis coupling and the low frequencies.  (Kept here rather than in
-``designs/robust_default.toml``, whose SHA-256 is the identity of its Monte-Carlo campaign.)
+1.18), checked on 81 members with a degree-8 Padé delay and ``control.disk_margins``.  The
+single-axis model ignores the cross-axis coupling and the low frequencies.
+
+Since 2026-12-21 that shaping is in :mod:`aris_ctrl.design.classical`
+(``acceleration_zeros_hz*``/``acceleration_poles_hz*``, :func:`~aris_ctrl.design.classical.
+acceleration_filter`) and ``designs/robust_default.toml`` uses it on all six axes, with a
+low-frequency lead 0.1 → 0.9 Hz in front so that the DC gain (and with it the slow modes'
+damping) stays where the first-order design had it: on the full model's sampled loop its
+worst corner reaches −63.2 dB in roll at 10 Hz with input α ≥ 0.52
+(``tests/test_classical.py::test_robust_default_meets_10hz_roll_at_its_worst_corners``).
 """
 from __future__ import annotations
 

@@ -64,3 +64,80 @@ def test_acceleration_feedback_raises_the_apparent_mass(low_plant):
     np.testing.assert_allclose(wc, wp / np.sqrt(1 + g), rtol=0.02)
     T0 = low_plant.transmissibility(low_plant.to_physical(res.controller), [1e-5])[0]
     np.testing.assert_allclose(T0, 1.0, atol=1e-3)
+
+
+def test_shaped_acceleration_filter_is_its_transfer_function():
+    """Poles and lead zeros replace the first-order roll-off on the axes that name them:
+    the acceleration entry is −(g Π(1 + s/z)/Π(1 + s/p) + c/(s + ω_b)) there, unchanged on
+    the others; a filter with more zeros than poles is refused."""
+    from aris_ctrl.design.classical import acceleration_filter
+
+    zeros, poles = (0.1, 31.0, 150.0), (0.9, 3.6, 3.6)
+    Ka = classical_axis_controller([6.0] * 3 + [9.0] * 3, 4.0, [0.8] * 3 + [1.2] * 3,
+                                   [0.01] * 3 + [0.02] * 3, 0.008, ((), zeros), ((), poles))
+    assert Ka.nstates == 3 * 1 + 3 * 3 + 6
+    wb, wa = 2 * np.pi * 0.008, 2 * np.pi * 4.0
+    for f in (0.05, 2.0, 10.0, 80.0):
+        s = 2j * np.pi * f
+        H = Ka.C @ np.linalg.solve(s * np.eye(Ka.nstates) - Ka.A, Ka.B) + Ka.D
+        shaped = 9.0 * np.prod([1 + s / (2 * np.pi * z) for z in zeros]) / np.prod(
+            [1 + s / (2 * np.pi * p) for p in poles])
+        assert H[3, 3] == pytest.approx(-(shaped + 1.2 / (s + wb)), rel=1e-10)
+        assert H[0, 0] == pytest.approx(-(6.0 * wa / (s + wa) + 0.8 / (s + wb)), rel=1e-10)
+        F = acceleration_filter(9.0, 4.0, zeros, poles)
+        assert complex(F(s)) == pytest.approx(shaped, rel=1e-12)
+    # off-diagonal entries stay zero: the axes are decoupled in the six-axis law
+    H = Ka.C @ np.linalg.solve(2j * np.pi * np.eye(Ka.nstates) - Ka.A, Ka.B) + Ka.D
+    assert np.abs(H[:, :6] - np.diag(np.diag(H[:, :6]))).max() == 0.0
+    with pytest.raises(ArisError, match="more zeros"):
+        acceleration_filter(1.0, 4.0, (1.0, 2.0), (3.0,))
+    with pytest.raises(ArisError, match="> 0"):
+        classical_axis_controller(1.0, 4.0, 0.5, 0.0, 0.008, ((), (-3.0,)), ((), (1.0,)))
+
+
+def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_model):
+    """The shipped classical design at the uncertainty box's corners where 10 Hz in roll is
+    hardest (light and heavy rack, stiff umbilicals, coil force constant −10 %, two extra
+    samples of delay; the sampled 1-kHz loop): the shaped acceleration filter reaches
+    ≤ −60 dB with a multiloop input disk margin ≥ 0.3, where the first-order roll-off at the
+    same DC gains — the file before the shaping — cannot (the premise, asserted too)."""
+    from aris_ctrl.analysis.linearize import linearize
+    from aris_ctrl.design import robustness as R
+    from aris_ctrl.design.loop import discretize
+    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.spec import design_plant, designs_dir, load_design
+    from aris_ctrl.design.uncertainty import UncertaintySet, perturb
+
+    spec = load_design(designs_dir() / "robust_default.toml")
+    k = np.concatenate([lk.stiffness for lk in low_model.linkages])
+    dp = design_plant(spec, linearize(nominal_plant, stiffness=k, dist_point=(0.0, 0.0, 0.0)),
+                      low_model)
+    shaped = method_options("classical", spec.synthesis)
+    assert shaped["acceleration_poles_hz_rotation"]  # the shipped file is shaped
+    first = {key: v for key, v in shaped.items() if not key.startswith(
+        ("acceleration_zeros", "acceleration_poles"))}
+    uset = UncertaintySet.from_spec(spec, low_model)
+    h, cmds = spec.sample_time, list(dp.command_names)
+    mf = np.logspace(-4, np.log10(0.5 / h * 0.999), 60)
+    plants = {}
+    for mass in (0.7, 1.3):
+        th = uset.nominal()
+        for name, v in (("payload_mass", mass), ("coil_force_constant", 0.9),
+                        ("delay_samples", 2.0), ("umbilical_stiffness_power", 2.0),
+                        ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
+            th[uset.index(name)] = v
+        pp = perturb(spec, low_model, th, uset)
+        G = R.member_open_loop(dp, pp, R.linearize_member(pp, plants))
+        Gc = R.delayed_continuous(G, cmds, pp.delay_samples * h)
+        Gd = R.delayed_sampled(G, h, cmds, pp.delay_samples)
+        roll = {}
+        for label, opts in (("shaped", shaped), ("first", first)):
+            Kc = dp.to_physical(syn.classical(dp, **opts).controller)
+            m = R.member_metrics(Gc, Gd, Kc, discretize(Kc, h, spec.discretization), dp,
+                                 margin_freqs=mf, trans_freqs=[1e-3, 10.0])
+            assert m["sampled"]["stable"], (mass, label)
+            roll[label] = m["transmissibility_db"]["10"][3]
+            if label == "shaped":
+                assert max(m["transmissibility_db"]["10"]) <= -60.0, mass
+                assert m["input_alpha"] >= 0.3, mass
+        assert roll["first"] > -60.0 > roll["shaped"], (mass, roll)

@@ -115,3 +115,28 @@ def test_jsonable_numpy_and_non_finite():
                   "t": (np.float32(0.5),)})
     assert v == {"1": [1.0, None], "n": 3, "b": True, "t": [0.5]}
     json.dumps(v, allow_nan=False)
+
+
+@pytest.mark.parametrize("extra, key, expect", [
+    ("acceleration_zeros_hz_rotation = [30.0, 150.0]", "acceleration_zeros_hz_rotation",
+     "at most as many zeros"),  # two zeros on the first-order roll-off: not proper
+    ("acceleration_poles_hz = [3.6, -1.0]", "acceleration_poles_hz", "positive frequencies"),
+    ("acceleration_poles_hz = 3.6", "acceleration_poles_hz", "a list of positive"),
+    ("acceleration_zeros_hz = [true]", "acceleration_zeros_hz", "positive frequencies"),
+])
+def test_a_bad_acceleration_filter_is_an_error_naming_file_and_key(tmp_path, extra, key,
+                                                                   expect):
+    f = _design_with(tmp_path, extra)
+    with pytest.raises(DesignFileError, match=expect) as e:
+        load_design(f)
+    assert e.value.path == str(f) and e.value.table == "synthesis" and e.value.key == key
+
+
+def test_the_acceleration_filter_reaches_the_controller(tmp_path):
+    """Poles and zeros read from the file are what the synthesis gets (as tuples)."""
+    f = _design_with(tmp_path, "acceleration_poles_hz_rotation = [0.9, 3.6, 3.6]\n"
+                               "acceleration_zeros_hz_rotation = [0.1, 31, 150]")
+    opts = method_options("hinf", load_design(f).synthesis)
+    assert opts["acceleration_poles_hz_rotation"] == (0.9, 3.6, 3.6)
+    assert opts["acceleration_zeros_hz_rotation"] == (0.1, 31.0, 150.0)
+    assert "acceleration_poles_hz" not in opts  # absent keys keep the function's default

@@ -42,39 +42,101 @@ import math
 
 import control as ct
 import numpy as np
+import scipy.linalg
 
 from ..errors import ArisError
 from .plant import DesignPlant
 
-__all__ = ["classical_axis_controller", "classical_controller"]
+__all__ = ["acceleration_filter", "classical_axis_controller", "classical_controller"]
 
 
 def _pair(translation: float, rotation: float) -> np.ndarray:
     return np.array([translation] * 3 + [rotation] * 3, float)
 
 
+def _six(filters, what: str) -> list:
+    """Six per-axis sequences of corner frequencies from None (none), one sequence (every
+    axis), a (translations, rotations) pair of sequences, or six sequences."""
+    if filters is None:
+        return [()] * 6
+    f = list(filters)
+    if len(f) == 6 and all(np.ndim(v) == 1 for v in f):
+        out = f
+    elif len(f) == 2 and all(np.ndim(v) == 1 for v in f):
+        out = [f[0]] * 3 + [f[1]] * 3
+    elif all(np.ndim(v) == 0 for v in f):
+        out = [f] * 6
+    else:
+        raise ArisError(f"classical controller: {what} must be a sequence of frequencies, a "
+                        f"(translations, rotations) pair of them or six of them")
+    out = [tuple(float(v) for v in axis) for axis in out]
+    if any(not (v > 0 and math.isfinite(v)) for axis in out for v in axis):
+        raise ArisError(f"classical controller: {what} must be finite and > 0 (Hz)")
+    return out
+
+
+def acceleration_filter(gain: float, rolloff_hz: float, zeros_hz=(), poles_hz=()):
+    """The acceleration feedback's filter of one axis, ``g Π(1 + s/z_j) / Π(1 + s/p_i)``.
+
+    Parameters
+    ----------
+    gain : float
+        g, its DC gain (dimensionless).
+    rolloff_hz : float
+        The first-order roll-off ``p₁`` (Hz) used when ``poles_hz`` is empty.
+    zeros_hz, poles_hz : sequence of float
+        Lead zeros ``z_j`` and roll-off poles ``p_i``, Hz (``len(zeros) ≤ len(poles)``:
+        proper).  A second-order roll-off with two lead zeros above the crossover keeps
+        more loop gain at 10 Hz for the same phase at crossover than a first-order one
+        (``benchmarks/roll_10hz_bound.py``).
+
+    Returns
+    -------
+    control.TransferFunction
+        SISO, unity-gain corner factors (the DC gain is ``gain``).
+    """
+    poles = tuple(poles_hz) or (rolloff_hz,)
+    if len(zeros_hz) > len(poles):
+        raise ArisError(f"classical controller: the acceleration filter has more zeros "
+                        f"({len(zeros_hz)}) than poles ({len(poles)}): not proper")
+    s = ct.tf("s")
+    F = ct.tf(gain, 1)
+    for z in zeros_hz:
+        F = F * (1 + s / (2 * math.pi * z))
+    for p in poles:
+        F = F / (1 + s / (2 * math.pi * p))
+    return F
+
+
 def classical_axis_controller(acceleration_gain, acceleration_rolloff_hz: float,
-                              velocity_gain, position_gain, blend_hz: float) -> ct.StateSpace:
+                              velocity_gain, position_gain, blend_hz: float,
+                              acceleration_zeros_hz=None,
+                              acceleration_poles_hz=None) -> ct.StateSpace:
     """The six-axis controller on fused signals: ``[a (6), p (6)] → a_cmd (6)``.
 
     Parameters
     ----------
     acceleration_gain : array_like (6,)
-        g, commanded acceleration per measured acceleration (dimensionless).
+        g, commanded acceleration per measured acceleration (dimensionless), at DC.
     acceleration_rolloff_hz : float
-        ω_a/2π, Hz, the first-order roll-off of the acceleration feedback.
+        ω_a/2π, Hz, the first-order roll-off of the acceleration feedback (of the axes whose
+        ``acceleration_poles_hz`` is empty).
     velocity_gain : array_like (6,)
         c, 1/s (commanded acceleration per blended velocity).
     position_gain : array_like (6,)
         k, 1/s² (commanded acceleration per relative displacement), ≥ 0.
     blend_hz : float
         ω_b/2π, Hz, the complementary filters' crossover.
+    acceleration_zeros_hz, acceleration_poles_hz : optional
+        The acceleration filter's lead zeros and roll-off poles, Hz
+        (:func:`acceleration_filter`): one sequence for every axis, a (translations,
+        rotations) pair of sequences, or six; None: the first-order roll-off.
 
     Returns
     -------
     control.StateSpace
-        12 states (per axis: the roll-off, the blend), inputs ``a_*``, ``p_*``, outputs
-        ``acmd_*``.
+        Per axis the acceleration filter's states (one for the first-order roll-off), then
+        the six blends; inputs ``a_*``, ``p_*``, outputs ``acmd_*``.
     """
     g, c, k = (np.broadcast_to(np.asarray(v, float), (6,)) for v in
                (acceleration_gain, velocity_gain, position_gain))
@@ -82,23 +144,37 @@ def classical_axis_controller(acceleration_gain, acceleration_rolloff_hz: float,
         raise ArisError("classical controller: gains must be ≥ 0 (negative feedback)")
     if not (acceleration_rolloff_hz > 0 and blend_hz > 0):
         raise ArisError("classical controller: roll-off and blend frequencies must be > 0")
-    wa, wb = 2 * math.pi * acceleration_rolloff_hz, 2 * math.pi * blend_hz
-    I, Z = np.eye(6), np.zeros((6, 6))
-    # states: x1 = ω_a/(s+ω_a) a ;  x2 = (a − ω_b² p)/(s + ω_b)  (then v̂ = x2 + ω_b p)
-    A = np.block([[-wa * I, Z], [Z, -wb * I]])
-    B = np.block([[wa * I, Z], [I, -wb ** 2 * I]])
-    C = -np.hstack([np.diag(g), np.diag(c)])
-    D = -np.hstack([Z, np.diag(c * wb + k)])
+    zeros = _six(acceleration_zeros_hz, "acceleration_zeros_hz")
+    poles = _six(acceleration_poles_hz, "acceleration_poles_hz")
+    wb = 2 * math.pi * blend_hz
     axes = ("x", "y", "z", "roll", "pitch", "yaw")
+    # the acceleration filters: a_i → g_i F_i(s) a_i, one block per axis (controllable
+    # canonical form of each: the states are the filter's, in the order of its poles)
+    filt = [ct.ss(acceleration_filter(g[i], acceleration_rolloff_hz, zeros[i], poles[i]))
+            for i in range(6)]
+    nf = [f.nstates for f in filt]
+    Af = scipy.linalg.block_diag(*[f.A for f in filt])
+    Bf = scipy.linalg.block_diag(*[f.B for f in filt])
+    Cf = scipy.linalg.block_diag(*[f.C for f in filt])
+    Df = np.diag([float(f.D[0, 0]) for f in filt])
+    I = np.eye(6)
+    Zf = np.zeros((sum(nf), 6))
+    # blend states: x2 = (a − ω_b² p)/(s + ω_b)  (then v̂ = x2 + ω_b p)
+    A = np.block([[Af, Zf], [Zf.T, -wb * I]])
+    B = np.block([[Bf, Zf], [I, -wb ** 2 * I]])
+    C = -np.hstack([Cf, np.diag(c)])
+    D = -np.hstack([Df, np.diag(c * wb + k)])
+    states = [f"acc_{a}_{j}" for a, n in zip(axes, nf, strict=True) for j in range(n)]
     return ct.ss(A, B, C, D, inputs=[f"a_{a}" for a in axes] + [f"p_{a}" for a in axes],
                  outputs=[f"acmd_{a}" for a in axes],
-                 states=[f"lp_{a}" for a in axes] + [f"blend_{a}" for a in axes],
-                 name="classical_axes")
+                 states=states + [f"blend_{a}" for a in axes], name="classical_axes")
 
 
 def classical_controller(dp: DesignPlant, acceleration_gain=(2.0, 2.0),
                          acceleration_rolloff_hz: float = 10.0, velocity_gain=(0.3, 0.3),
-                         position_gain=(0.0, 0.0), blend_hz: float = 0.005) -> ct.StateSpace:
+                         position_gain=(0.0, 0.0), blend_hz: float = 0.005,
+                         acceleration_zeros_hz=None, acceleration_poles_hz=None
+                         ) -> ct.StateSpace:
     """The classical controller on the design plant's normalised signals ``y → u``.
 
     Parameters
@@ -110,6 +186,9 @@ def classical_controller(dp: DesignPlant, acceleration_gain=(2.0, 2.0),
         (translations, rotations); units as in :func:`classical_axis_controller`.
     acceleration_rolloff_hz, blend_hz : float
         Hz.
+    acceleration_zeros_hz, acceleration_poles_hz : optional
+        The acceleration filter's lead zeros and roll-off poles, Hz, as in
+        :func:`classical_axis_controller` (e.g. a (translations, rotations) pair of lists).
 
     Returns
     -------
@@ -120,7 +199,8 @@ def classical_controller(dp: DesignPlant, acceleration_gain=(2.0, 2.0),
         raise ArisError("classical controller: the design plant carries no fusion/allocation "
                         "maps (build it with aris_ctrl.design.plant.build_design_plant)")
     Ka = classical_axis_controller(_pair(*acceleration_gain), acceleration_rolloff_hz,
-                                   _pair(*velocity_gain), _pair(*position_gain), blend_hz)
+                                   _pair(*velocity_gain), _pair(*position_gain), blend_hz,
+                                   acceleration_zeros_hz, acceleration_poles_hz)
     # physical K = S_u K_n S_y with S_u = alloc diag(a_u)/k_F, S_y = L⁻¹ fusion, so
     # K_n = pinv(S_u) (alloc/k_F) K_axes (fusion pinv(S_y)) — exact (ranges agree)
     left = np.linalg.pinv(dp.S_u) @ dp.allocation / dp.actuators.force_per_ampere

@@ -25,9 +25,10 @@ class Option:
     Attributes
     ----------
     name : str
-    kind : {"number", "boolean", "table"}
+    kind : {"number", "boolean", "frequencies", "table"}
+        ``"frequencies"``: a list of positive frequencies, Hz (a tuple, possibly empty);
         ``"table"``: a sub-table (``[synthesis.NAME]``), checked by its method's parser.
-    default : float or bool or None
+    default : float or bool or tuple or None
     minimum : float, optional
         Smallest allowed value (numbers).
     positive : bool
@@ -37,7 +38,7 @@ class Option:
 
     name: str
     kind: str
-    default: float | bool | None
+    default: float | bool | tuple | None
     minimum: float | None = None
     positive: bool = False
     doc: str = ""
@@ -66,6 +67,13 @@ _CLASSICAL = (
            doc="g, rotations"),
     Option("acceleration_rolloff_hz", "number", 10.0, positive=True,
            doc="first-order roll-off of the acceleration feedback, Hz"),
+    Option("acceleration_poles_hz", "frequencies", (),
+           doc="translations: the acceleration filter's roll-off poles, Hz, instead of the "
+               "first-order roll-off (e.g. two for a second-order roll-off)"),
+    Option("acceleration_zeros_hz", "frequencies", (),
+           doc="translations: the acceleration filter's lead zeros, Hz (no more than poles)"),
+    Option("acceleration_poles_hz_rotation", "frequencies", (), doc="the same, rotations"),
+    Option("acceleration_zeros_hz_rotation", "frequencies", (), doc="the same, rotations"),
     Option("velocity_gain", "number", 0.3, minimum=0.0,
            doc="c, translations, 1/s: blended (absolute above blend_hz) velocity"),
     Option("velocity_gain_rotation", "number", 0.3, minimum=0.0, doc="c, rotations, 1/s"),

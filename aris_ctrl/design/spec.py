@@ -234,11 +234,20 @@ def _synthesis_table(rd: _Reader, method: str, compare) -> dict:
             synthesis[key] = dict(tab)
         elif opt.kind == "boolean":
             synthesis[key] = rd.boolean(sy, "synthesis", key, opt.default)
+        elif opt.kind == "frequencies":
+            synthesis[key] = rd.frequencies(sy, "synthesis", key, opt.default)
         else:
             synthesis[key] = rd.number(sy, "synthesis", key, positive=opt.positive,
                                        nonneg=opt.minimum is not None and opt.minimum <= 0)
             if opt.minimum is not None and synthesis[key] < opt.minimum:
                 rd.fail("synthesis", key, f"a number ≥ {opt.minimum:g}")
+    for suffix in ("", "_rotation"):  # the classical acceleration filter must be proper
+        zeros = synthesis.get(f"acceleration_zeros_hz{suffix}", ())
+        poles = synthesis.get(f"acceleration_poles_hz{suffix}", ()) or (1,)
+        if len(zeros) > len(poles):
+            rd.fail("synthesis", f"acceleration_zeros_hz{suffix}",
+                    f"at most as many zeros as acceleration_poles_hz{suffix} has poles "
+                    f"({len(poles)}; none: the first-order roll-off), got {len(zeros)}")
     for opt in DESIGN_OPTIONS:
         synthesis.setdefault(opt.name, opt.default)
     return synthesis
@@ -363,11 +372,8 @@ def _validation(rd: _Reader, path: Path) -> ValidationSpec:
                                 "sampled", "duration_s", "seed", "spectrum",
                                 "spectrum_factor", "output_rate_hz"})
     vd = ValidationSpec()
-    freqs = v.get("frequencies_hz", list(vd.frequencies_hz))
-    if (not isinstance(freqs, list) or not freqs
-            or any(isinstance(f, bool) or not isinstance(f, int | float) or not f > 0
-                   for f in freqs)):
-        rd.fail("validation", "frequencies_hz", "a non-empty list of positive frequencies, Hz")
+    freqs = rd.frequencies(v, "validation", "frequencies_hz", vd.frequencies_hz,
+                           nonempty=True)
     spectrum = rd.string(v, "validation", "spectrum", vd.spectrum)
     if spectrum != "iss":
         sp = (path.parent / spectrum).resolve()
@@ -376,7 +382,7 @@ def _validation(rd: _Reader, path: Path) -> ValidationSpec:
         spectrum = str(sp)
     return ValidationSpec(
         enabled=rd.boolean(v, "validation", "enabled", vd.enabled),
-        frequencies_hz=tuple(float(f) for f in freqs),
+        frequencies_hz=freqs,
         amplitude_ft=rd.number(v, "validation", "amplitude_ft", vd.amplitude_ft, positive=True),
         periods=rd.number(v, "validation", "periods", vd.periods, positive=True),
         sampled=rd.boolean(v, "validation", "sampled", vd.sampled),

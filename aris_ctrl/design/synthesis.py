@@ -293,7 +293,10 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
          acceleration_gain: float = 2.0, acceleration_gain_rotation: float = 2.0,
          acceleration_rolloff_hz: float = 10.0, velocity_gain: float = 0.3,
          velocity_gain_rotation: float = 0.3, position_gain: float = 0.0,
-         position_gain_rotation: float = 0.0, blend_hz: float = 0.005) -> SynthesisResult:
+         position_gain_rotation: float = 0.0, blend_hz: float = 0.005,
+         acceleration_poles_hz: tuple = (), acceleration_zeros_hz: tuple = (),
+         acceleration_poles_hz_rotation: tuple = (), acceleration_zeros_hz_rotation: tuple = ()
+         ) -> SynthesisResult:
     """H∞ output feedback by the Riccati γ-iteration of slycot ``sb10ad``.
 
     This is the routine behind :func:`control.hinfsyn`; it is called directly so that the
@@ -321,7 +324,8 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
             dp, 1.1 if suboptimality == 1.0 else suboptimality,
             (acceleration_gain, acceleration_gain_rotation), acceleration_rolloff_hz,
             (velocity_gain, velocity_gain_rotation), (position_gain, position_gain_rotation),
-            blend_hz)
+            blend_hz, (acceleration_zeros_hz, acceleration_zeros_hz_rotation),
+            (acceleration_poles_hz, acceleration_poles_hz_rotation))
     t0 = time.perf_counter()
     check_well_posed(dp, "hinf")
     sp = scale_plant(dp.P, dp.nmeas, dp.ncon)  # γ-invariant scalings, well-scaled data
@@ -367,14 +371,15 @@ def hinf(dp: DesignPlant, gamma0: float | None = None, gtol: float = 1e-6,
 
 
 def _hinf_loop_shaping(dp: DesignPlant, suboptimality, acceleration_gain, rolloff_hz,
-                       velocity_gain, position_gain, blend_hz) -> SynthesisResult:
+                       velocity_gain, position_gain, blend_hz, zeros_hz,
+                       poles_hz) -> SynthesisResult:
     """H∞ loop shaping around the classical loop (:mod:`aris_ctrl.design.loopshaping`)."""
     from .classical import classical_controller
     from .loopshaping import loop_shaping_controller
 
     t0 = time.perf_counter()
     Kc = classical_controller(dp, acceleration_gain, rolloff_hz, velocity_gain,
-                              position_gain, blend_hz)
+                              position_gain, blend_hz, zeros_hz, poles_hz)
     K, info = loop_shaping_controller(dp, -Kc, suboptimality)
     info = {"solver": "McFarlane-Glover (scipy solve_continuous_are)", "status": "ok",
             **{("ncf_gamma" if k == "gamma" else k): v for k, v in info.items()}}
@@ -604,19 +609,26 @@ def classical(dp: DesignPlant, acceleration_gain: float = 2.0,
               acceleration_gain_rotation: float = 2.0, acceleration_rolloff_hz: float = 10.0,
               velocity_gain: float = 0.3, velocity_gain_rotation: float = 0.3,
               position_gain: float = 0.0, position_gain_rotation: float = 0.0,
-              blend_hz: float = 0.005) -> SynthesisResult:
+              blend_hz: float = 0.005, acceleration_poles_hz: tuple = (),
+              acceleration_zeros_hz: tuple = (), acceleration_poles_hz_rotation: tuple = (),
+              acceleration_zeros_hz_rotation: tuple = ()) -> SynthesisResult:
     """The classical controller of :mod:`aris_ctrl.design.classical` (gains from the design
     file, nothing optimised); ``norm`` is the H∞ norm it achieves on the design plant.
 
     Units: accelerations gains dimensionless, velocity gains 1/s, position gains 1/s²,
-    frequencies Hz; ``*_rotation`` for roll, pitch and yaw, the others for x, y, z.
+    frequencies Hz; ``*_rotation`` for roll, pitch and yaw, the others for x, y, z.  The
+    acceleration filter (:func:`aris_ctrl.design.classical.acceleration_filter`) is the
+    first-order roll-off at ``acceleration_rolloff_hz`` unless ``acceleration_poles_hz*``
+    name its poles; ``acceleration_zeros_hz*`` are its lead zeros.
     """
     from .classical import classical_controller
 
     t0 = time.perf_counter()
     K = classical_controller(dp, (acceleration_gain, acceleration_gain_rotation),
                              acceleration_rolloff_hz, (velocity_gain, velocity_gain_rotation),
-                             (position_gain, position_gain_rotation), blend_hz)
+                             (position_gain, position_gain_rotation), blend_hz,
+                             (acceleration_zeros_hz, acceleration_zeros_hz_rotation),
+                             (acceleration_poles_hz, acceleration_poles_hz_rotation))
     return _finish(dp, "classical", K, None, t0,
                    {"solver": "aris_ctrl.design.classical", "status": "ok"}, "inf")
 
