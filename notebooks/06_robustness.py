@@ -112,6 +112,9 @@ def unstable(scale):
 
 
 lo, hi = 1.0, 3.0
+while not unstable(hi):  # the ray's end must be unstable before it is bisected
+    lo, hi = hi, 2 * hi
+    assert hi < 1e4, "stable for every coil gain tried"
 for _ in range(25):
     mid = 0.5 * (lo + hi)
     lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
@@ -122,10 +125,72 @@ print(f"all coils {100 * (hi - 1):.1f} % high: unstable; in δ units {delta_star
 assert mu["rs_margin"] <= (hi - coil["centre"]) / coil["half_width"] + 1e-9
 
 # %% [markdown]
-# ## Why the first designs do not hold
+# ## Why the first designs did not hold, and why the retuned ones do
 #
-# The loop nearly cancels the umbilicals' stiffness at DC (positive gap feedback): the
-# quasi-static net stiffness is small, so a few per cent of coil gain decides stability, the
-# disk margin's minimum sits near 1–10 mHz, and μ peaks at ω = 0.  Raising the apparent mass
-# with acceleration feedback instead of cancelling the stiffness is the retune (issue 13,
-# another helper); this notebook's numbers are the before picture.
+# The first H∞ loop nearly cancelled the umbilicals' stiffness at DC (positive gap feedback):
+# the quasi-static net stiffness was small, so a few per cent of coil gain decided
+# stability, the disk margin's minimum sat near 1–10 mHz and μ peaked at ω = 0.  The retuned
+# designs raise the rack's apparent mass with acceleration feedback instead (the classical
+# loop of `robust_default`, and the shaping of `hinf_default`'s loop-shaping design): a
+# coil-gain error then changes the apparent mass, not the sign of the net stiffness.
+#
+# What remained was 10 Hz in roll.  The stator's rotation reaches the rack through the
+# linkages' inertia (roll's passive feedthrough is −45 dB, −42 dB for the light rack), so
+# −60 dB needs 15–18 dB of |1 + L| at 10 Hz — with a disk margin ≥ 0.3 at the corner with
+# the light rack, the strong coils and two extra samples of delay.  A first-order roll-off
+# of the acceleration feedback cannot give both (`benchmarks/roll_10hz_bound.py`: 4.4 dB
+# short at best).  `robust_default` shapes it instead: a low-frequency lead 0.1 → 0.9 Hz, a
+# second-order roll-off from 3.6 Hz and lead zeros at 31 and 150 Hz that give the phase back
+# at the 30–60 Hz crossover.  Below: the two filters, and the sampled loop at the two
+# hardest corners of the box with each.
+
+# %%
+import matplotlib.pyplot as plt  # noqa: E402
+
+from aris_ctrl.design import synthesis as syn  # noqa: E402
+from aris_ctrl.design.classical import acceleration_filter  # noqa: E402
+from aris_ctrl.design.loop import discretize  # noqa: E402
+from aris_ctrl.design.methods import method_options  # noqa: E402
+from aris_ctrl.design.uncertainty import perturb  # noqa: E402
+
+rspec = load_design(designs_dir() / "robust_default.toml")
+rrep = run_design(rspec, Path(tempfile.mkdtemp()), validate=False, robustness=False)
+rdp, rmodel = rrep.design_plant, design_model(rspec)
+shaped = method_options("classical", rspec.synthesis)
+first = {k: v for k, v in shaped.items()
+         if not k.startswith(("acceleration_zeros", "acceleration_poles"))}
+fr = np.logspace(-3, np.log10(500), 400)
+g = shaped["acceleration_gain_rotation"]
+for label, F in (("first-order roll-off at 4 Hz",
+                  acceleration_filter(g, shaped["acceleration_rolloff_hz"])),
+                 ("shaped (robust_default)",
+                  acceleration_filter(g, 0.0, shaped["acceleration_zeros_hz_rotation"],
+                                      shaped["acceleration_poles_hz_rotation"]))):
+    plt.loglog(fr, np.abs(F(2j * np.pi * fr)), label=label)
+plt.xlabel("Hz"), plt.ylabel("|g F| (commanded per measured roll acceleration)")
+plt.legend(), plt.grid(True, which="both", alpha=0.3)
+plt.show()
+
+RU = UncertaintySet.from_spec(rspec, rmodel)
+h, cmds = rspec.sample_time, list(rdp.command_names)
+controllers = {"shaped": rdp.to_physical(syn.classical(rdp, **shaped).controller),
+               "first-order": rdp.to_physical(syn.classical(rdp, **first).controller)}
+for mass in (0.7, 1.3):
+    th = RU.nominal()
+    for name, v in (("payload_mass", mass), ("coil_force_constant", 0.9 if mass > 1 else 1.1),
+                    ("delay_samples", 2.0), ("umbilical_stiffness_power", 2.0),
+                    ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
+        th[RU.index(name)] = v
+    pp = perturb(rspec, rmodel, th, RU)
+    G = R.member_open_loop(rdp, pp, R.linearize_member(pp))
+    Gc = R.delayed_continuous(G, cmds, pp.delay_samples * h)
+    Gd = R.delayed_sampled(G, h, cmds, pp.delay_samples)
+    for label, K in controllers.items():
+        mm = R.member_metrics(Gc, Gd, K, discretize(K, h, rspec.discretization), rdp,
+                              margin_freqs=np.logspace(-4, np.log10(499), 60),
+                              trans_freqs=[1e-3, 10.0])
+        print(f"mass ×{mass}, coils ×{th[RU.index('coil_force_constant')]}, +2 samples, "
+              f"{label:12s}: roll at 10 Hz {mm['transmissibility_db']['10'][3]:6.1f} dB, "
+              f"input α {mm['input_alpha']:.2f}")
+        if label == "shaped":
+            assert mm["transmissibility_db"]["10"][3] <= -60 and mm["input_alpha"] >= 0.3
