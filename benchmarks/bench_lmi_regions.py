@@ -114,11 +114,14 @@ def part_region(dp):
         print("| " + " | ".join(r) + " |")
 
 
-def part_multi():
+def part_multi(members=None):
+    """``members``: indices into :func:`compact_vertices`'s list (default: all seven)."""
     from aris_ctrl.design import lmi_regions as lr
 
     t = time.perf_counter()
     dps, labels = compact_vertices()
+    if members is not None:
+        dps, labels = [dps[i] for i in members], [labels[i] for i in members]
     print(f"vertices built in {time.perf_counter() - t:.1f} s", flush=True)
     Ps = [d.P for d in dps]
     nm, nc = dps[0].nmeas, dps[0].ncon
@@ -182,13 +185,17 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", default="all", choices=("region", "multi", "mixed", "all"))
+    ap.add_argument("--members", default=None,
+                    help="multi: comma-separated indices of the vertices to use (0 nominal, "
+                         "1–4 the mass × umbilical corners, 5–6 the poses; default all)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     dp = plants()["compact (18)"]
     if args.part in ("region", "all"):
         part_region(dp)
     if args.part in ("multi", "all"):
-        part_multi()
+        part_multi(None if args.members is None
+                   else [int(i) for i in args.members.split(",")])
     if args.part in ("mixed", "all"):
         part_mixed(dp)
 

@@ -177,7 +177,8 @@ controllers = {"shaped": rdp.to_physical(syn.classical(rdp, **shaped).controller
                "first-order": rdp.to_physical(syn.classical(rdp, **first).controller)}
 for mass in (0.7, 1.3):
     th = RU.nominal()
-    for name, v in (("payload_mass", mass), ("coil_force_constant", 0.9 if mass > 1 else 1.1),
+    for name, v in (("payload_mass", mass), ("payload_inertia", mass),
+                    ("coil_force_constant", 0.9 if mass > 1 else 1.1),
                     ("delay_samples", 2.0), ("umbilical_stiffness_power", 2.0),
                     ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
         th[RU.index(name)] = v
@@ -189,7 +190,7 @@ for mass in (0.7, 1.3):
         mm = R.member_metrics(Gc, Gd, K, discretize(K, h, rspec.discretization), rdp,
                               margin_freqs=np.logspace(-4, np.log10(499), 60),
                               trans_freqs=[1e-3, 10.0])
-        print(f"mass ×{mass}, coils ×{th[RU.index('coil_force_constant')]}, +2 samples, "
+        print(f"mass and inertia ×{mass}, coils ×{th[RU.index('coil_force_constant')]}, +2 samples, "
               f"{label:12s}: roll at 10 Hz {mm['transmissibility_db']['10'][3]:6.1f} dB, "
               f"input α {mm['input_alpha']:.2f}")
         if label == "shaped":

@@ -97,10 +97,12 @@ def test_shaped_acceleration_filter_is_its_transfer_function():
 
 def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_model):
     """The shipped classical design at the uncertainty box's corners where 10 Hz in roll is
-    hardest (light and heavy rack, stiff umbilicals, coil force constant −10 %, two extra
-    samples of delay; the sampled 1-kHz loop): the shaped acceleration filter reaches
-    ≤ −60 dB with a multiloop input disk margin ≥ 0.3, where the first-order roll-off at the
-    same DC gains — the file before the shaping — cannot (the premise, asserted too)."""
+    hardest (stiff umbilicals, two extra samples of delay, and the light rack — mass and
+    inertia 0.7 × — with the coils 10 % strong, the heavy one — 1.3 × — with them 10 % weak:
+    the highest and the lowest loop gain; the sampled 1-kHz loop): the shaped acceleration
+    filter reaches ≤ −60 dB with a multiloop input disk margin ≥ 0.3, where the first-order
+    roll-off at the same DC gains — the file before the shaping — cannot (the premise,
+    asserted too)."""
     from aris_ctrl.analysis.linearize import linearize
     from aris_ctrl.design import robustness as R
     from aris_ctrl.design.loop import discretize
@@ -120,9 +122,10 @@ def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_
     h, cmds = spec.sample_time, list(dp.command_names)
     mf = np.logspace(-4, np.log10(0.5 / h * 0.999), 60)
     plants = {}
-    for mass in (0.7, 1.3):
+    for mass, coil in ((0.7, 1.1), (1.3, 0.9)):  # the highest and the lowest loop gain
         th = uset.nominal()
-        for name, v in (("payload_mass", mass), ("coil_force_constant", 0.9),
+        for name, v in (("payload_mass", mass), ("payload_inertia", mass),
+                        ("coil_force_constant", coil),
                         ("delay_samples", 2.0), ("umbilical_stiffness_power", 2.0),
                         ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
             th[uset.index(name)] = v
