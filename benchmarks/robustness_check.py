@@ -23,6 +23,11 @@ nonlinear model rebuilt from an ``aris_ctrl.model.data.Model`` changed with
 linearized exactly.  ``--single`` changes one factor at a time.  ``--poses`` linearizes at
 +-0.02 ft / +-0.01 rad off home (at rest, not an equilibrium: the loop's Jacobian there).
 
+``--set KEY=VALUE`` overrides a ``[synthesis]`` key (e.g. ``--set
+'acceleration_poles_hz_rotation=[0.9, 3.6, 3.6]'``), ``--weight FIELD=VALUE`` a field of
+:class:`aris_ctrl.design.plant.Weights` (e.g. ``--weight accel_rolloff_order=2``): the
+variants the design files' comments and the README quote.
+
 Run: ``python benchmarks/robustness_check.py designs/hinf_default.toml --vertices``
 (about a minute; export ARIS_CTRL_CACHE and OPENBLAS_NUM_THREADS=1 first).
 
@@ -36,6 +41,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
+import json
 import math
 import sys
 import time
@@ -375,11 +381,28 @@ def main(argv=None):
     ap.add_argument("--single", action="store_true")
     ap.add_argument("--no-cont", action="store_true")
     ap.add_argument("--lqg-scipy", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a [synthesis] key (VALUE in JSON: 9.5, [0.1, 31, 150], "
+                         "true); repeatable")
+    ap.add_argument("--weight", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a field of aris_ctrl.design.plant.Weights (JSON: 2, 3.6); "
+                         "repeatable")
     a = ap.parse_args(argv)
     global LQG_SCIPY
     LQG_SCIPY = a.lqg_scipy
     t0 = time.time()
-    spec, model, dp, Kc, Kd, how = design(a.design)
+    spec_over, weights = {}, {}
+    if a.set:
+        synthesis = dict(load_design(a.design).synthesis)
+        for item in a.set:
+            key, _, value = item.partition("=")
+            v = json.loads(value)
+            synthesis[key] = tuple(float(x) for x in v) if isinstance(v, list) else v
+        spec_over["synthesis"] = synthesis
+    for item in a.weight:
+        key, _, value = item.partition("=")
+        weights[key] = json.loads(value)
+    spec, model, dp, Kc, Kd, how = design(a.design, weights or None, **spec_over)
     print(spec.name, how)
     Gacc = dp.linear
     if not a.no_cont:
