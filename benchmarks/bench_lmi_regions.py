@@ -126,7 +126,13 @@ def part_multi(members=None):
     Ps = [d.P for d in dps]
     nm, nc = dps[0].nmeas, dps[0].ncon
     nom = lr.region_state_feedback(Ps[0], nm, nc, None)
-    mm = lr.multi_model_state_feedback(Ps, nm, nc)
+    from aris_ctrl.errors import SynthesisError
+
+    try:
+        mm = lr.multi_model_state_feedback(Ps, nm, nc)
+    except SynthesisError as exc:  # e.g. an inaccurate solution that is no certificate
+        print(f"\nmulti-model state feedback: {exc} ({time.perf_counter() - t:.1f} s)")
+        return
     nom_at = []
     for P in Ps:
         S = lr._state_plant(P, nc, nm)  # noqa: SLF001 - benchmark only

@@ -107,6 +107,27 @@ def test_multi_model_stabilises_where_the_nominal_gain_fails():
     assert hinf_norm(ct.ss(Acl, Bw, C1 + D12 @ mm.gain, np.zeros((2, 2)))) <= mm.gamma
 
 
+def test_a_solution_whose_gamma_does_not_bound_the_achieved_norm_is_no_certificate(
+        monkeypatch):
+    """A solver's "optimal_inaccurate" answer is kept only when it is a certificate: the
+    multi-model gain of two toy vertices, with the LMI's γ replaced by one 5 % below what
+    the gain achieves (as SCS returned on three ARIS vertices), is refused with the figures;
+    the true γ passes the same check."""
+    plants = [_toy(a=1.2), _toy(a=1.2, b=0.5)]
+    good = lr.multi_model_state_feedback(plants, 1, 1)
+    assert max(good.hinf) <= good.gamma * (1 + lr.CERTIFICATE_RTOL)
+    real = lr._state_feedback  # noqa: SLF001 - the solver's answer, falsified below
+
+    def inaccurate(vertices, **kw):
+        Fs, _gam, h2b, info = real(vertices, **kw)
+        return Fs, 0.95 * max(good.hinf), h2b, {**info, "status": "optimal_inaccurate"}
+
+    monkeypatch.setattr(lr, "_state_feedback", inaccurate)
+    with pytest.raises(lr.SynthesisError, match="no certificate") as e:
+        lr.multi_model_state_feedback(plants, 1, 1)
+    assert e.value.status == "certificate" and "optimal_inaccurate" in str(e.value)
+
+
 def test_multi_model_output_feedback_certificate_bounds_every_vertex():
     verts = [_toy(a=0.5), _toy(a=0.5, b=0.7), _toy(a=0.5, b=1.4)]
     res = lr.multi_model_output_feedback(verts, 1, 1)

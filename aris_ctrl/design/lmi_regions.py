@@ -479,11 +479,37 @@ def _sf_result(plants, nmeas, ncon, sp, Fs, gam, h2b, info, t0, region=None, h2=
                                      CL.D[h2["z"]][:, h2["w"]])) if hn < math.inf
                        else math.inf)
     info = {**info, "omega0": sp.omega0, "time_total": time.perf_counter() - t0}
+    _check_certificate(gam, hinf, "‖T‖∞", info)
+    if h2b is not None:
+        _check_certificate(h2b, h2n, "H2 norm", info)
     if region is not None:
         info["region"] = [region.figures(p) for p in poles]
         info["in_region"] = [region.contains(p) for p in poles]
     return LMIResult(controller=K, gain=F, gamma=gam, h2_bound=h2b, hinf=hinf, h2=h2n,
                      poles=poles, info=info)
+
+
+#: Relative slack of :func:`_check_certificate` (the achieved norms are computed to ~1e-6).
+CERTIFICATE_RTOL = 1e-4
+
+
+def _check_certificate(bound, achieved, what: str, info: dict) -> None:
+    """Raise when an LMI's bound does not bound what its gain achieves at every plant.
+
+    A solution the solver calls "optimal_inaccurate" (SCS after Clarabel failed, say) can be
+    infeasible: on three ARIS vertices SCS stopped at its iteration limit with γ* below the
+    single-model optimum, and the gain achieved 6–8 % more than the γ it claimed.  Such a
+    solution is no certificate, and nothing downstream may present it as one.
+    """
+    if bound is None or not achieved:
+        return
+    worst = int(np.argmax(achieved))
+    if not achieved[worst] <= bound * (1 + CERTIFICATE_RTOL):
+        raise SynthesisError(
+            f"state-feedback LMI: its bound {bound:.6g} does not bound the achieved {what} "
+            f"{achieved[worst]:.6g} at plant {worst} (solver {info.get('solver')}, status "
+            f"{info.get('status')}): the solution is no certificate", gamma=bound,
+            status="certificate", method="lmi_state_feedback")
 
 
 def region_state_feedback(P: ct.StateSpace, nmeas: int, ncon: int,
