@@ -50,13 +50,51 @@ def plants():
     return {"compact (18)": compact, "hinf_default (54)": full}
 
 
+def margin_with(solver: str, suboptimality: float = 1.02, bound: float = 1e4) -> None:
+    """The projection LMI's strictness margin τ on the 54-state plant at ``suboptimality ×``
+    sb10ad's γ_opt (``R, S ⪯ bound``), solved by another cvxpy solver instead of Clarabel
+    (e.g. ``SDPA``: ``pip install sdpa-python``, not a dependency of the project): is the
+    missing strictly feasible point Clarabel's or the LMI's?"""
+    import cvxpy as cp
+
+    from aris_ctrl.design import lmi
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.scaling import scale_plant
+
+    dp = plants()["hinf_default (54)"]
+    g0 = syn.synthesize(dp, "hinf").solver["gamma_optimal"]
+    blocks = scale_plant(dp.P, dp.nmeas, dp.ncon, frequency=True).blocks()
+
+    def solve(prob, time_limit, attempts=None):
+        t0 = time.perf_counter()
+        try:
+            prob.solve(solver=getattr(cp, solver))
+        except cp.error.SolverError as exc:
+            return "solver_error", str(exc), time.perf_counter() - t0
+        return prob.status, None, time.perf_counter() - t0
+
+    lmi._solve = solve  # noqa: SLF001 - a benchmark swaps the solver
+    t, c = time.perf_counter(), time.process_time()
+    sol = lmi.projection_lmi(blocks, gamma=suboptimality * g0, bound=bound)
+    print(f"{solver}: γ = {suboptimality} γ_opt = {suboptimality * g0:.5g}, R, S ⪯ {bound:g}: "
+          f"status {sol.info['status']}, margin τ {sol.margin:.3e}; wall "
+          f"{time.perf_counter() - t:.0f} s, CPU {time.process_time() - c:.0f} s, load "
+          f"{os.getloadavg()[0]:.1f}")
+
+
 def main(argv=None):
     from aris_ctrl.design import synthesis as syn
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="LMI on the 54-state plant too")
     ap.add_argument("--time-limit", type=float, default=600.0)
+    ap.add_argument("--margin-with", metavar="SOLVER", default=None,
+                    help="only the 54-state projection LMI's margin at 1.02 γ_opt, solved by "
+                         "this cvxpy solver (e.g. SDPA)")
     args = ap.parse_args(argv)
+    if args.margin_with:
+        margin_with(args.margin_with)
+        return
     rows = []
     for name, dp in plants().items():
         runs = [("Riccati sb10ad (γ_opt)", syn.hinf, {}),
