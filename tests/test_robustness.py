@@ -70,6 +70,39 @@ def test_mu_closed_form_mass_spring_damper():
         assert (ev.real.max() < 0) == stable
 
 
+def test_mu_bound_falls_back_to_conservative_bounds(monkeypatch):
+    """Where ab13md's real-block bound raises (it does near 2.4 Hz on this plant with slycot
+    0.7.1), the complex-block bound stands in — never below the real-block answer — and,
+    should that fail too, σ̄; each fallback is recorded."""
+    import slycot
+    from slycot.exceptions import SlycotArithmeticError
+
+    lft = _msd_lft(2.0, 0.3, 3.0, 1.0, 2.5, 0.4, 0.5)
+    f = np.array([0.0, 0.05, 0.5])
+    H = np.asarray(lft.M.frequency_response(2 * np.pi * f).complex)
+    real = R.mu_bound(H, [1, 1], [1, 1])
+    sigma = np.array([np.linalg.norm(H[:, :, k], 2) for k in range(len(f))])
+    ab13md = slycot.ab13md
+
+    def failing(kinds):
+        def fake(Z, nblock, itype, *a, **kw):
+            if set(np.asarray(itype).tolist()) <= kinds:
+                raise SlycotArithmeticError("Error in eigenvalue or singular value "
+                                            "computation", 1)
+            return ab13md(Z, nblock, itype, *a, **kw)
+        return fake
+
+    monkeypatch.setattr(slycot, "ab13md", failing({1}))
+    fb = []
+    out = R.mu_bound(H, [1, 1], [1, 1], fb)
+    assert fb == [(0, "complex"), (1, "complex"), (2, "complex")]
+    assert np.all(out >= real * (1 - 1e-9)) and np.all(out <= sigma * (1 + 1e-9))
+    monkeypatch.setattr(slycot, "ab13md", failing({1, 2}))
+    fb = []
+    np.testing.assert_allclose(R.mu_bound(H, [1, 1], [1, 1], fb), sigma, rtol=1e-12)
+    assert [how for _, how in fb] == ["sigma"] * 3
+
+
 # --------------------------------------------------------------------------- the ARIS loop
 @pytest.fixture(scope="module")
 def hinf_loop(nominal_plant, low_model):

@@ -280,7 +280,8 @@ def robustness_summary(rob: dict) -> dict:
         out["nonlinear"] = rob["nonlinear"]
     if mu is not None:
         out["mu"] = {k: mu[k] for k in ("rs_peak", "rs_peak_hz", "rs_margin", "rp_peak",
-                                        "rp_peak_hz") if k in mu}
+                                        "rp_peak_hz", "rs_fallback_hz", "rp_fallback_hz")
+                     if k in mu and not (k.endswith("fallback_hz") and not mu[k])}
         out["mu"]["parameters"] = [p["name"] for p in mu["parameters"]]
     return out
 

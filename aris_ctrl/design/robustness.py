@@ -715,10 +715,20 @@ def _lower_lft(A, B, C, D, Ak, Bk, Ck, Dk, nw, nz):
     return Acl, Bcl, Ccl, Dcl
 
 
-def mu_bound(H: np.ndarray, nblock, itype) -> np.ndarray:
+def mu_bound(H: np.ndarray, nblock, itype, fallbacks: list | None = None) -> np.ndarray:
     """μ upper bound of each ``H[:, :, k]`` for the block structure (slycot ``ab13md``;
-    a lone real 1 × 1 block, for which ab13md returns 0, is |H| when H is real)."""
+    a lone real 1 × 1 block, for which ab13md returns 0, is |H| when H is real).
+
+    Where ab13md's bound with real blocks fails (``SlycotArithmeticError`` from its
+    eigenvalue or singular-value step: seen with slycot 0.7.1 near 2.4 Hz on the rank-one
+    2 × 2 matrices of ``tests/test_robustness.py``'s mass–spring–damper), the bound with every
+    block complex is used there — an upper bound of the real-block μ too (μ_real ≤ μ_complex
+    ≤ its bound), so the answer is conservative at that frequency, never optimistic — and,
+    should that fail as well, σ̄(H), an upper bound for any structure.  ``fallbacks``, a
+    list, receives ``(k, "complex" | "sigma")`` for each such frequency index.
+    """
     from slycot import ab13md
+    from slycot.exceptions import SlycotArithmeticError
 
     nblock, itype = np.asarray(nblock, int), np.asarray(itype, int)
     out = np.zeros(H.shape[2])
@@ -727,7 +737,15 @@ def mu_bound(H: np.ndarray, nblock, itype) -> np.ndarray:
         if Z.shape == (1, 1) and itype[0] == 1:
             out[k] = abs(Z[0, 0]) if abs(Z[0, 0].imag) <= 1e-12 * abs(Z[0, 0]) else 0.0
             continue
-        out[k] = ab13md(Z, nblock, itype)[0]  # (its warm start stalled here: not used)
+        try:
+            out[k] = ab13md(Z, nblock, itype)[0]  # (its warm start stalled here: not used)
+        except SlycotArithmeticError:
+            try:
+                out[k], how = ab13md(Z, nblock, np.full_like(itype, 2))[0], "complex"
+            except SlycotArithmeticError:
+                out[k], how = np.linalg.norm(Z, 2), "sigma"
+            if fallbacks is not None:
+                fallbacks.append((k, how))
     return out
 
 
@@ -739,7 +757,9 @@ def mu_analysis(lft: ParametricLFT, freqs_hz=None, *, performance: bool = True) 
     dict
         ``freqs_hz``, ``mu_rs`` (len f), ``rs_peak``, ``rs_peak_hz``, ``rs_margin``
         (1/peak: the box may grow by this factor and stay stable), ``nominal_stable``;
-        with ``performance`` also ``mu_rp``, ``rp_peak``, ``rp_peak_hz``.
+        with ``performance`` also ``mu_rp``, ``rp_peak``, ``rp_peak_hz``; ``rs_fallback_hz``
+        (and ``rp_fallback_hz``): the frequencies where ab13md's real-block bound failed and a
+        conservative one stands in (:func:`mu_bound`).
     """
     f = np.r_[0.0, mg.frequency_grid(None, 200, 1e-4, 500.0)] if freqs_hz is None \
         else np.asarray(freqs_hz, float)
@@ -752,14 +772,17 @@ def mu_analysis(lft: ParametricLFT, freqs_hz=None, *, performance: bool = True) 
                         f"(largest real part {ev.real.max():.3g} 1/s)")
     H = np.asarray(M.frequency_response(2 * np.pi * f).complex)
     t0 = time.perf_counter()
-    rs = mu_bound(H[:nd, :nd], [1] * nd, [1] * nd)
+    fb_rs, fb_rp = [], []
+    rs = mu_bound(H[:nd, :nd], [1] * nd, [1] * nd, fb_rs)
     k = int(np.argmax(rs))
     out.update(mu_rs=rs, rs_peak=float(rs[k]), rs_peak_hz=float(f[k]),
-               rs_margin=float(1 / rs[k]) if rs[k] > 0 else math.inf)
+               rs_margin=float(1 / rs[k]) if rs[k] > 0 else math.inf,
+               rs_fallback_hz=[float(f[i]) for i, _ in fb_rs])
     if performance:
-        rp = mu_bound(H, [1] * nd + [6], [1] * nd + [2])
+        rp = mu_bound(H, [1] * nd + [6], [1] * nd + [2], fb_rp)
         j = int(np.argmax(rp))
-        out.update(mu_rp=rp, rp_peak=float(rp[j]), rp_peak_hz=float(f[j]))
+        out.update(mu_rp=rp, rp_peak=float(rp[j]), rp_peak_hz=float(f[j]),
+                   rp_fallback_hz=[float(f[i]) for i, _ in fb_rp])
     out["time_s"] = time.perf_counter() - t0
     return out
 

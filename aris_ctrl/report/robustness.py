@@ -376,6 +376,13 @@ def robustness_markdown(rob: dict, level: int = 2) -> list[str]:
         if "rp_peak" in mu:
             L.append(f"- robust performance (requirement weight): peak μ = "
                      f"{_fmt(mu['rp_peak'], 4)} at {_fmt(mu['rp_peak_hz'])} Hz")
+        for key, what in (("rs_fallback_hz", "robust stability"),
+                          ("rp_fallback_hz", "robust performance")):
+            if mu.get(key):
+                L.append(f"- {what}: ab13md's real-block bound failed at "
+                         f"{len(mu[key])} frequencies ({', '.join(_fmt(x) for x in mu[key][:5])}"
+                         f"{' …' if len(mu[key]) > 5 else ''} Hz); the complex-block bound "
+                         "(conservative) stands in there")
     L += worst_member_markdown(rob.get("nonlinear"), level)
     L += ["", f"{h} Requirements (issue 13)", "",
           f"All met: {'yes' if rob['passed'] else '**no**'}.", "",
