@@ -50,7 +50,8 @@ def plants():
     return {"compact (18)": compact, "hinf_default (54)": full}
 
 
-def margin_with(solver: str, suboptimality: float = 1.02, bound: float = 1e4) -> None:
+def margin_with(solver: str, suboptimality: float = 1.02, bound: float = 1e4,
+                verbose: bool = True) -> None:
     """The projection LMI's strictness margin τ on the 54-state plant at ``suboptimality ×``
     sb10ad's γ_opt (``R, S ⪯ bound``), solved by another cvxpy solver instead of Clarabel
     (e.g. ``SDPA``: ``pip install sdpa-python``, not a dependency of the project): is the
@@ -68,7 +69,7 @@ def margin_with(solver: str, suboptimality: float = 1.02, bound: float = 1e4) ->
     def solve(prob, time_limit, attempts=None):
         t0 = time.perf_counter()
         try:
-            prob.solve(solver=getattr(cp, solver))
+            prob.solve(solver=getattr(cp, solver), verbose=verbose)
         except cp.error.SolverError as exc:
             return "solver_error", str(exc), time.perf_counter() - t0
         return prob.status, None, time.perf_counter() - t0
