@@ -190,8 +190,9 @@ for mass in (0.7, 1.3):
         mm = R.member_metrics(Gc, Gd, K, discretize(K, h, rspec.discretization), rdp,
                               margin_freqs=np.logspace(-4, np.log10(499), 60),
                               trans_freqs=[1e-3, 10.0])
-        print(f"mass and inertia ×{mass}, coils ×{th[RU.index('coil_force_constant')]}, +2 samples, "
-              f"{label:12s}: roll at 10 Hz {mm['transmissibility_db']['10'][3]:6.1f} dB, "
+        coils = th[RU.index("coil_force_constant")]
+        print(f"mass and inertia ×{mass}, coils ×{coils}, +2 samples, {label:12s}: roll at "
+              f"10 Hz {mm['transmissibility_db']['10'][3]:6.1f} dB, "
               f"input α {mm['input_alpha']:.2f}")
         if label == "shaped":
             assert mm["transmissibility_db"]["10"][3] <= -60 and mm["input_alpha"] >= 0.3

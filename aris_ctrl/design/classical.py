@@ -148,8 +148,8 @@ def classical_axis_controller(acceleration_gain, acceleration_rolloff_hz: float,
     poles = _six(acceleration_poles_hz, "acceleration_poles_hz")
     wb = 2 * math.pi * blend_hz
     axes = ("x", "y", "z", "roll", "pitch", "yaw")
-    # the acceleration filters: a_i → g_i F_i(s) a_i, one block per axis (controllable
-    # canonical form of each: the states are the filter's, in the order of its poles)
+    # the acceleration filters: a_i → g_i F_i(s) a_i, one block per axis (python-control's
+    # realisation of each transfer function; one state per pole)
     filt = [ct.ss(acceleration_filter(g[i], acceleration_rolloff_hz, zeros[i], poles[i]))
             for i in range(6)]
     nf = [f.nstates for f in filt]

@@ -498,7 +498,7 @@ def _check_certificate(bound, achieved, what: str, info: dict) -> None:
 
     A solution the solver calls "optimal_inaccurate" (SCS after Clarabel failed, say) can be
     infeasible: on three ARIS vertices SCS stopped at its iteration limit with γ* below the
-    single-model optimum, and the gain achieved 6–8 % more than the γ it claimed.  Such a
+    single-model optimum, and the gain achieved 6–12 % more than the γ it claimed.  Such a
     solution is no certificate, and nothing downstream may present it as one.
     """
     if bound is None or not achieved:
