@@ -35,9 +35,11 @@ key                               unit        meaning [default]
 ``sequence``                      —           ``"sobol"`` or ``"halton"`` (scipy.stats.qmc,
                                               scrambled) [sobol]
 ``vertices``                      —           the parameters (or groups) whose corners the robust
-                                              analysis visits, the others nominal [payload_mass,
+                                              analysis visits, the others nominal [payload,
                                               umbilical_stiffness, coil_force_constant,
-                                              delay_samples]
+                                              delay_samples]; the group ``payload`` is the mass
+                                              and the inertia together (a lighter rack is
+                                              lighter in both: the rotations' hardest corners)
 ================================  ==========  ====================================================
 
 A range is ``[low, high]`` (nominal: 1 for a scale, 0 for the delay) or ``[low, nominal,
@@ -122,7 +124,7 @@ class UncertaintySpec:
     samples: int = 32
     seed: int = 1
     sequence: str = "sobol"
-    vertices: tuple = ("payload_mass", "umbilical_stiffness", "coil_force_constant",
+    vertices: tuple = ("payload", "umbilical_stiffness", "coil_force_constant",
                        "delay_samples")
 
 
@@ -325,6 +327,7 @@ class UncertaintySet:
                                              _DESCRIPTIONS[key].format(u=u_name)))
         add("payload_mass", "payload_mass")
         add("payload_inertia", "payload_inertia")
+        groups["payload"] = ["payload_mass", "payload_inertia"]
         for key in ("umbilical_stiffness", "umbilical_damping"):
             groups[key] = []
             for um in umbilicals:
@@ -506,7 +509,7 @@ def parse_table(reader, tab: dict) -> UncertaintySpec:
     n = reader.number(tab, t, "samples", dflt.samples, nonneg=True, integer=True)
     seed = reader.number(tab, t, "seed", dflt.seed, nonneg=True, integer=True)
     seq = reader.string(tab, t, "sequence", dflt.sequence, choices=SEQUENCES)
-    known = set(DEFAULT_RANGES) | {"pose_translation", "pose_rotation", "pose"}
+    known = set(DEFAULT_RANGES) | {"payload", "pose_translation", "pose_rotation", "pose"}
     vert = tab.get("vertices", list(dflt.vertices))
     if not isinstance(vert, list) or any(not isinstance(x, str) for x in vert):
         reader.fail(t, "vertices", f"a list of parameter names ({', '.join(sorted(known))})")
