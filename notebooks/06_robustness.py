@@ -172,7 +172,7 @@ plt.legend(), plt.grid(True, which="both", alpha=0.3)
 plt.show()
 
 RU = UncertaintySet.from_spec(rspec, rmodel)
-h, cmds = rspec.sample_time, list(rdp.command_names)
+h = rspec.sample_time
 controllers = {"shaped": rdp.to_physical(syn.classical(rdp, **shaped).controller),
                "first-order": rdp.to_physical(syn.classical(rdp, **first).controller)}
 for mass in (0.7, 1.3):
@@ -183,9 +183,7 @@ for mass in (0.7, 1.3):
                     ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
         th[RU.index(name)] = v
     pp = perturb(rspec, rmodel, th, RU)
-    G = R.member_open_loop(rdp, pp, R.linearize_member(pp))
-    Gc = R.delayed_continuous(G, cmds, pp.delay_samples * h)
-    Gd = R.delayed_sampled(G, h, cmds, pp.delay_samples)
+    Gc, Gd = R.member_loops(rdp, pp, R.linearize_member(pp), h)
     for label, K in controllers.items():
         mm = R.member_metrics(Gc, Gd, K, discretize(K, h, rspec.discretization), rdp,
                               margin_freqs=np.logspace(-4, np.log10(499), 60),

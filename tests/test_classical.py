@@ -74,7 +74,8 @@ def test_shaped_acceleration_filter_is_its_transfer_function():
 
     zeros, poles = (0.1, 31.0, 150.0), (0.9, 3.6, 3.6)
     Ka = classical_axis_controller([6.0] * 3 + [9.0] * 3, 4.0, [0.8] * 3 + [1.2] * 3,
-                                   [0.01] * 3 + [0.02] * 3, 0.008, ((), zeros), ((), poles))
+                                   [0.01] * 3 + [0.02] * 3, 0.008, [()] * 3 + [zeros] * 3,
+                                   [()] * 3 + [poles] * 3)
     assert Ka.nstates == 3 * 1 + 3 * 3 + 6
     wb, wa = 2 * np.pi * 0.008, 2 * np.pi * 4.0
     for f in (0.05, 2.0, 10.0, 80.0):
@@ -92,7 +93,7 @@ def test_shaped_acceleration_filter_is_its_transfer_function():
     with pytest.raises(ArisError, match="more zeros"):
         acceleration_filter(1.0, 4.0, (1.0, 2.0), (3.0,))
     with pytest.raises(ArisError, match="> 0"):
-        classical_axis_controller(1.0, 4.0, 0.5, 0.0, 0.008, ((), (-3.0,)), ((), (1.0,)))
+        classical_axis_controller(1.0, 4.0, 0.5, 0.0, 0.008, [(-3.0,)] * 6, [(1.0,)] * 6)
 
 
 def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_model):
@@ -119,7 +120,7 @@ def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_
     first = {key: v for key, v in shaped.items() if not key.startswith(
         ("acceleration_zeros", "acceleration_poles"))}
     uset = UncertaintySet.from_spec(spec, low_model)
-    h, cmds = spec.sample_time, list(dp.command_names)
+    h = spec.sample_time
     mf = np.logspace(-4, np.log10(0.5 / h * 0.999), 60)
     plants = {}
     for mass, coil in ((0.7, 1.1), (1.3, 0.9)):  # the highest and the lowest loop gain
@@ -130,9 +131,7 @@ def test_robust_default_meets_10hz_roll_at_its_worst_corners(nominal_plant, low_
                         ("umbilical_stiffness_data", 2.0), ("umbilical_stiffness_coolant", 2.0)):
             th[uset.index(name)] = v
         pp = perturb(spec, low_model, th, uset)
-        G = R.member_open_loop(dp, pp, R.linearize_member(pp, plants))
-        Gc = R.delayed_continuous(G, cmds, pp.delay_samples * h)
-        Gd = R.delayed_sampled(G, h, cmds, pp.delay_samples)
+        Gc, Gd = R.member_loops(dp, pp, R.linearize_member(pp, plants), h)
         roll = {}
         for label, opts in (("shaped", shaped), ("first", first)):
             Kc = dp.to_physical(syn.classical(dp, **opts).controller)

@@ -55,24 +55,22 @@ def _pair(translation: float, rotation: float) -> np.ndarray:
 
 
 def _six(filters, what: str) -> list:
-    """Six per-axis sequences of corner frequencies from None (none), one sequence (every
-    axis), a (translations, rotations) pair of sequences, or six sequences."""
+    """Six per-axis tuples of corner frequencies (Hz) from None (none on any axis) or six
+    sequences, checked finite and > 0."""
     if filters is None:
         return [()] * 6
-    f = list(filters)
-    if len(f) == 6 and all(np.ndim(v) == 1 for v in f):
-        out = f
-    elif len(f) == 2 and all(np.ndim(v) == 1 for v in f):
-        out = [f[0]] * 3 + [f[1]] * 3
-    elif all(np.ndim(v) == 0 for v in f):
-        out = [f] * 6
-    else:
-        raise ArisError(f"classical controller: {what} must be a sequence of frequencies, a "
-                        f"(translations, rotations) pair of them or six of them")
-    out = [tuple(float(v) for v in axis) for axis in out]
+    out = [tuple(float(v) for v in np.atleast_1d(axis)) for axis in filters]
+    if len(out) != 6:
+        raise ArisError(f"classical controller: {what} must give six per-axis sequences of "
+                        f"frequencies (x, y, z, roll, pitch, yaw), got {len(out)}")
     if any(not (v > 0 and math.isfinite(v)) for axis in out for v in axis):
         raise ArisError(f"classical controller: {what} must be finite and > 0 (Hz)")
     return out
+
+
+def _pair_of_sequences(pair) -> list | None:
+    """(translations, rotations) sequences → six per-axis ones (None stays None)."""
+    return None if pair is None else [pair[0]] * 3 + [pair[1]] * 3
 
 
 def acceleration_filter(gain: float, rolloff_hz: float, zeros_hz=(), poles_hz=()):
@@ -129,8 +127,8 @@ def classical_axis_controller(acceleration_gain, acceleration_rolloff_hz: float,
         ω_b/2π, Hz, the complementary filters' crossover.
     acceleration_zeros_hz, acceleration_poles_hz : optional
         The acceleration filter's lead zeros and roll-off poles, Hz
-        (:func:`acceleration_filter`): one sequence for every axis, a (translations,
-        rotations) pair of sequences, or six; None: the first-order roll-off.
+        (:func:`acceleration_filter`): six per-axis sequences (x, y, z, roll, pitch, yaw);
+        None: the first-order roll-off on every axis.
 
     Returns
     -------
@@ -187,8 +185,8 @@ def classical_controller(dp: DesignPlant, acceleration_gain=(2.0, 2.0),
     acceleration_rolloff_hz, blend_hz : float
         Hz.
     acceleration_zeros_hz, acceleration_poles_hz : optional
-        The acceleration filter's lead zeros and roll-off poles, Hz, as in
-        :func:`classical_axis_controller` (e.g. a (translations, rotations) pair of lists).
+        The acceleration filter's lead zeros and roll-off poles, Hz: a (translations,
+        rotations) pair of sequences (:func:`classical_axis_controller`); None: none.
 
     Returns
     -------
@@ -200,7 +198,8 @@ def classical_controller(dp: DesignPlant, acceleration_gain=(2.0, 2.0),
                         "maps (build it with aris_ctrl.design.plant.build_design_plant)")
     Ka = classical_axis_controller(_pair(*acceleration_gain), acceleration_rolloff_hz,
                                    _pair(*velocity_gain), _pair(*position_gain), blend_hz,
-                                   acceleration_zeros_hz, acceleration_poles_hz)
+                                   _pair_of_sequences(acceleration_zeros_hz),
+                                   _pair_of_sequences(acceleration_poles_hz))
     # physical K = S_u K_n S_y with S_u = alloc diag(a_u)/k_F, S_y = L⁻¹ fusion, so
     # K_n = pinv(S_u) (alloc/k_F) K_axes (fusion pinv(S_y)) — exact (ranges agree)
     left = np.linalg.pinv(dp.S_u) @ dp.allocation / dp.actuators.force_per_ampere

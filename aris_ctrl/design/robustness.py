@@ -70,7 +70,8 @@ from .uncertainty import PerturbedPlant, UncertaintySet, perturb
 
 __all__ = ["linearize_member", "holding_forces", "member_open_loop", "delayed_sampled",
            "delayed_continuous", "close_loop", "member_metrics", "sampled_analysis",
-           "SampledRobustness", "parametric_lft", "ParametricLFT", "mu_bound", "mu_analysis",
+           "SampledRobustness", "member_loops", "parametric_lft", "ParametricLFT", "mu_bound",
+           "mu_analysis",
            "requirement_weight", "check_requirements", "REQUIREMENTS", "TRANSMISSIBILITY_HZ",
            "dense_grid", "continuous_from_tustin", "stator_names", "loop_plant"]
 
@@ -266,6 +267,18 @@ def delayed_sampled(G: ct.StateSpace, dt: float, inputs, delay_samples: float
                  states=states)
 
 
+def member_loops(dp, pp: PerturbedPlant, linear: ct.StateSpace, dt: float):
+    """A member's open loop with its loop delay, continuous and sampled: ``(Gc, Gd)``.
+
+    ``linear`` is the member's linearization (:func:`linearize_member`), ``dt`` the sample
+    period, s; the delay is ``pp.delay_samples`` on the coil commands
+    (:func:`delayed_continuous`, :func:`delayed_sampled`)."""
+    G = member_open_loop(dp, pp, linear)
+    cmds = list(dp.command_names)
+    return (delayed_continuous(G, cmds, pp.delay_samples * dt),
+            delayed_sampled(G, dt, cmds, pp.delay_samples))
+
+
 def loop_plant(G: ct.StateSpace, dp) -> ct.StateSpace:
     """The commands → measurements part of an open loop (:func:`member_open_loop`)."""
     return G[list(dp.measurement_names), list(dp.command_names)]
@@ -451,7 +464,6 @@ def sampled_analysis(spec, dp, Kc, Kd, *, model=None, uset: UncertaintySet | Non
     h = float(Kd.dt)
     mf = mg.frequency_grid(h, margin_points)
     tf_ = dense_grid(trans_points)
-    cmds = list(dp.command_names)
     records, curves = [], []
     t_lin = t_an = 0.0
     for kind, idx, theta in members:
@@ -459,9 +471,7 @@ def sampled_analysis(spec, dp, Kc, Kd, *, model=None, uset: UncertaintySet | Non
         ta = time.perf_counter()
         lin = linearize_member(pp, plants)
         tb = time.perf_counter()
-        G = member_open_loop(dp, pp, lin)
-        Gc = delayed_continuous(G, cmds, pp.delay_samples * h)
-        Gd = delayed_sampled(G, h, cmds, pp.delay_samples)
+        Gc, Gd = member_loops(dp, pp, lin, h)
         m = member_metrics(Gc, Gd, Kc, Kd, dp, margin_freqs=mf, trans_freqs=tf_,
                            curves=True)
         t_lin += tb - ta
