@@ -72,3 +72,47 @@ else:
     print(f"γ claimed {m['gamma_claimed']:.4f}, achieved {m['norm']:.4f} "
           f"({100 * (m['norm'] / m['gamma_claimed'] - 1):+.2f} %)")
 assert m["norm"] < float("inf")  # finite: the closed loop is stable
+
+# %% [markdown]
+# ## What the robustification does to the shaping
+#
+# The shaping `G_s = W2 G` (here the classical isolation loop, shaped as `robust_default`'s)
+# sets the loop where it is high; the NCF step keeps it only up to a factor: wherever
+# `σ(G_s) > √(γ² − 1)`, every controller with margin `1/γ` has
+# `σ(K∞) ≥ (σ(G_s) − √(γ² − 1)) / (√(γ² − 1) σ(G_s) + 1)` (McFarlane–Glover;
+# `aris_ctrl.design.loopshaping.controller_gain_bound`), which tends to `1/√(γ² − 1)` —
+# 0.67 at this file's γ.  On ARIS `γ_min` ≈ 1.77 is set by the 30–60 Hz crossover (the
+# coils' lag and the delay), so the isolation band loses 4–6 dB of loop gain to the step.
+# That is why the file's gains are raised above `robust_default`'s and its γ is 1.02 γ_min
+# rather than the usual 1.1.
+
+# %%
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from aris_ctrl.design import synthesis as syn  # noqa: E402
+from aris_ctrl.design.loopshaping import (  # noqa: E402
+    controller_gain_bound, ncf_controller, shaped_plant)
+from aris_ctrl.design.methods import method_options  # noqa: E402
+
+opts = method_options("hinf", spec.synthesis)
+shaping = {k: v for k, v in opts.items() if k not in ("loop_shaping", "suboptimality")}
+dp = rep.design_plant
+Gs = shaped_plant(dp, -syn.classical(dp, **shaping).controller)
+Kinf, gmin, gam = ncf_controller(Gs, opts["suboptimality"])
+f = np.logspace(-3, np.log10(500), 300)
+sv = lambda H: np.array([np.linalg.svd(H(2j * np.pi * x), compute_uv=False)  # noqa: E731
+                         for x in f])
+sg, sk = sv(Gs), sv(Kinf)
+bound = controller_gain_bound(sg[:, -1], gam)
+plt.loglog(f, sg[:, -1], label="σ_min(G_s), the shaping")
+plt.loglog(f, sk[:, -1], label="σ_min(K∞)")
+plt.loglog(f, bound, "--", label="McFarlane–Glover bound on σ_min(K∞)")
+plt.axhline(1 / np.sqrt(gam ** 2 - 1), color="0.6", lw=0.8)
+plt.xlabel("Hz"), plt.legend(), plt.grid(True, which="both", alpha=0.3)
+plt.show()
+band = (f >= 0.1) & (f <= 10)
+print(f"γ_min {gmin:.3f}, γ {gam:.3f}; σ_min(K∞) over 0.1–10 Hz: {sk[band, -1].min():.2f}–"
+      f"{sk[band, -1].max():.2f} (bound's limit 1/√(γ²−1) = {1 / np.sqrt(gam ** 2 - 1):.2f})")
+has = np.isfinite(bound)
+assert np.all(sk[has, -1] >= bound[has] * (1 - 1e-6)) and sk[band, -1].max() < 1

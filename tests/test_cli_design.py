@@ -79,9 +79,9 @@ def test_main_job_with_a_short_nonlinear_validation(job, monkeypatch, capsys):
     short = job / "designs" / "hinf_short.toml"
     # the weighted sb10ad problem (loop_shaping = false: the file's [weights] at the
     # suboptimality it used to ship with), whose provenance this test reads below
-    assert "\nloop_shaping = true" in text and "\nsuboptimality = 1.1" in text
+    assert "\nloop_shaping = true" in text and "\nsuboptimality = 1.02 " in text
     text = text.replace("\nloop_shaping = true", "\nloop_shaping = false", 1).replace(
-        "\nsuboptimality = 1.1", "\nsuboptimality = 1.2", 1)
+        "\nsuboptimality = 1.02 ", "\nsuboptimality = 1.2 ", 1)
     short.write_text(text.replace(old_f, "frequencies_hz = [0.1]")
                      .replace("duration_s = 60.0", "duration_s = 2.0")
                      .replace('name = "hinf_default"', 'name = "hinf_short"')

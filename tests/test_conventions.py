@@ -27,10 +27,15 @@ def test_registry_defaults_are_the_functions_defaults():
             assert params[opt.name].default == opt.default, (name, opt.name)
 
 
-def _design_with(tmp_path, extra: str, method: str | None = None):
+def _design_with(tmp_path, extra: str, method: str | None = None, drop=()):
+    """hinf_default.toml with the ``key = value`` lines of ``extra`` in its [synthesis]
+    (replacing the file's own lines for those keys) and the keys ``drop`` left out."""
     text = (designs_dir() / "hinf_default.toml").read_text()
     if method:
         text = text.replace('method = "hinf"', f'method = "{method}"', 1)
+    gone = {ln.split("=")[0].strip() for ln in extra.splitlines() if "=" in ln} | set(drop)
+    text = "".join(ln for ln in text.splitlines(keepends=True)
+                   if ln.split("=")[0].strip() not in gone)
     text = text.replace("[synthesis]\n", f"[synthesis]\n{extra}\n", 1)
     text = text.replace('model = "../models/', f'model = "{designs_dir().parent}/models/', 1)
     f = tmp_path / "d.toml"
@@ -49,9 +54,12 @@ def test_an_option_of_another_method_is_an_error_naming_file_and_key(tmp_path):
 def test_method_options_rejects_an_unknown_key_and_keeps_the_methods_own(tmp_path):
     spec = load_design(designs_dir() / "hinf_default.toml")
     assert method_options("hinf", spec.synthesis) == {
-        "suboptimality": 1.1, "loop_shaping": True, "acceleration_gain": 5.0,
-        "acceleration_gain_rotation": 9.0, "acceleration_rolloff_hz": 4.0, "velocity_gain": 1.2,
-        "velocity_gain_rotation": 1.6, "position_gain": 0.035, "position_gain_rotation": 0.05,
+        "suboptimality": 1.02, "loop_shaping": True, "acceleration_gain": 9.0,
+        "acceleration_gain_rotation": 9.0, "acceleration_rolloff_hz": 4.0,
+        "acceleration_zeros_hz": (0.1, 31.0, 150.0), "acceleration_poles_hz": (0.9, 3.6, 3.6),
+        "acceleration_zeros_hz_rotation": (0.1, 31.0, 150.0),
+        "acceleration_poles_hz_rotation": (0.9, 3.6, 3.6), "velocity_gain": 2.0,
+        "velocity_gain_rotation": 2.4, "position_gain": 0.08, "position_gain_rotation": 0.07,
         "blend_hz": 0.005}
     assert method_options("lqg", spec.synthesis) == {}
     with pytest.raises(DesignFileError, match="colour"):
@@ -118,8 +126,8 @@ def test_jsonable_numpy_and_non_finite():
 
 
 @pytest.mark.parametrize("extra, key, expect", [
-    ("acceleration_zeros_hz_rotation = [30.0, 150.0]", "acceleration_zeros_hz_rotation",
-     "at most as many zeros"),  # two zeros on the first-order roll-off: not proper
+    ("acceleration_zeros_hz_rotation = [0.1, 1.0, 30.0, 150.0]",
+     "acceleration_zeros_hz_rotation", "at most as many zeros"),  # 4 zeros, 3 poles: improper
     ("acceleration_poles_hz = [3.6, -1.0]", "acceleration_poles_hz", "positive frequencies"),
     ("acceleration_poles_hz = 3.6", "acceleration_poles_hz", "a list of positive"),
     ("acceleration_zeros_hz = [true]", "acceleration_zeros_hz", "positive frequencies"),
@@ -134,9 +142,10 @@ def test_a_bad_acceleration_filter_is_an_error_naming_file_and_key(tmp_path, ext
 
 def test_the_acceleration_filter_reaches_the_controller(tmp_path):
     """Poles and zeros read from the file are what the synthesis gets (as tuples)."""
-    f = _design_with(tmp_path, "acceleration_poles_hz_rotation = [0.9, 3.6, 3.6]\n"
-                               "acceleration_zeros_hz_rotation = [0.1, 31, 150]")
+    f = _design_with(tmp_path, "acceleration_poles_hz_rotation = [0.8, 3, 3.5]\n"
+                               "acceleration_zeros_hz_rotation = [0.2, 25, 120]",
+                     drop=("acceleration_poles_hz", "acceleration_zeros_hz"))
     opts = method_options("hinf", load_design(f).synthesis)
-    assert opts["acceleration_poles_hz_rotation"] == (0.9, 3.6, 3.6)
-    assert opts["acceleration_zeros_hz_rotation"] == (0.1, 31.0, 150.0)
+    assert opts["acceleration_poles_hz_rotation"] == (0.8, 3.0, 3.5)
+    assert opts["acceleration_zeros_hz_rotation"] == (0.2, 25.0, 120.0)
     assert "acceleration_poles_hz" not in opts  # absent keys keep the function's default

@@ -117,3 +117,31 @@ def test_shipped_loop_shaping_design_achieves_its_margin(aris_design_plant):
     from aris_ctrl.report.report import ncf_line
     line = ncf_line(r.summary())
     assert f"{1.0 / s['ncf_margin']:.4f}" in line and f"{s['ncf_gamma']:.4f}" in line
+
+
+def test_the_ncf_step_keeps_the_shaping_only_down_to_its_bound(aris_design_plant):
+    """hinf_default's shaped plant: wherever σ(G_s) > √(γ² − 1), σ(K∞) is at least
+    McFarlane and Glover's bound (controller_gain_bound), at the file's γ and at a larger
+    one; and in the isolation band (0.1–10 Hz) K∞ is well below 1 — the step takes gain out
+    there, which is why the file's shaping gains are raised above robust_default's."""
+    from aris_ctrl.design import synthesis as syn
+    from aris_ctrl.design.loopshaping import controller_gain_bound, shaped_plant
+    from aris_ctrl.design.methods import method_options
+
+    spec, dp = aris_design_plant
+    opts = method_options("hinf", spec.synthesis)
+    shaping = {k: v for k, v in opts.items() if k not in ("loop_shaping", "suboptimality")}
+    Gs = shaped_plant(dp, -syn.classical(dp, **shaping).controller)
+    f = np.logspace(-3, 2.5, 120)
+    sg = np.array([np.linalg.svd(Gs(2j * np.pi * x), compute_uv=False).min() for x in f])
+    band = (f >= 0.1) & (f <= 10.0)
+    assert sg[band].min() > 5  # the shaping is high-gain in the band
+    for sub in (opts["suboptimality"], 1.5):
+        K, _, g = ncf_controller(Gs, sub)
+        sk = np.array([np.linalg.svd(K(2j * np.pi * x), compute_uv=False).min() for x in f])
+        bound = controller_gain_bound(sg, g)
+        has = np.isfinite(bound)
+        assert has[band].all()
+        assert np.all(sk[has] >= bound[has] * (1 - 1e-6))
+        assert sk[band].max() < 0.8
+        assert np.all(bound[has] < 1 / math.sqrt(g * g - 1))

@@ -53,8 +53,8 @@ from ..errors import SynthesisError
 from .loop import hinf_norm
 from .scaling import balanced
 
-__all__ = ["ncf_controller", "ncf_margin", "control_path", "loop_shaping_controller",
-           "margin_bounds"]
+__all__ = ["ncf_controller", "ncf_margin", "control_path", "shaped_plant",
+           "loop_shaping_controller", "margin_bounds", "controller_gain_bound"]
 
 
 def ncf_controller(Gs: ct.StateSpace, suboptimality: float = 1.1):
@@ -136,6 +136,36 @@ def margin_bounds(b: float) -> tuple[float, float]:
     return 20 * math.log10((1 + b) / (1 - b)), math.degrees(2 * math.asin(b))
 
 
+def controller_gain_bound(sigma_shaped, gamma: float):
+    """How much of the shaping survives the NCF step: the lower bound on ``σ(K∞)`` where the
+    shaped plant's gain is high.
+
+    Every controller that achieves ``b(G_s, K∞) ≥ 1/γ`` has, at each frequency where
+    ``σ(G_s) > √(γ² − 1)`` (McFarlane and Glover 1990; Skogestad and Postlethwaite §9.4.2),
+
+        σ(K∞) ≥ (σ(G_s) − √(γ² − 1)) / (√(γ² − 1) σ(G_s) + 1),
+
+    which tends to ``1/√(γ² − 1)`` as ``σ(G_s) → ∞``: the loop gain ``σ(K∞ G_s)`` is kept
+    only up to that factor (0.67 at γ = 1.80, 0.6 at 1.95), and the designer raises the
+    shaping where the isolation needs it.
+
+    Parameters
+    ----------
+    sigma_shaped : float or array
+        ``σ(G_s(jω))`` (the smallest singular value, for the bound on ``σ_min(K∞)``).
+    gamma : float
+        The NCF γ the controller was built for (> 1).
+
+    Returns
+    -------
+    float or array
+        The bound, NaN where ``σ(G_s) ≤ √(γ² − 1)`` (no bound there).
+    """
+    r = math.sqrt(gamma ** 2 - 1.0)
+    sg = np.asarray(sigma_shaped, float)
+    return np.where(sg > r, (sg - r) / (r * sg + 1.0), np.nan)
+
+
 def control_path(dp) -> ct.StateSpace:
     """The design plant's control path ``u → y`` (normalised), on its own states: the
     linear model, the coil lags and the delay's Padé term; the weights' states (which ``y``
@@ -151,6 +181,13 @@ def control_path(dp) -> ct.StateSpace:
     C = P.C[np.ix_(range(nz, P.noutputs), own)]
     D = P.D[nz:, nw:]
     return ct.ss(A, B, C, D)
+
+
+def shaped_plant(dp, W2: ct.StateSpace) -> ct.StateSpace:
+    """``G_s = W2 G`` on the design plant's control path (:func:`control_path`), with an
+    exactly zero feedthrough where it has none."""
+    Gs = W2 * control_path(dp)
+    return ct.ss(Gs.A, Gs.B, Gs.C, np.zeros_like(Gs.D)) if np.abs(Gs.D).max() == 0 else Gs
 
 
 def loop_shaping_controller(dp, W2: ct.StateSpace, suboptimality: float = 1.1):
@@ -174,9 +211,7 @@ def loop_shaping_controller(dp, W2: ct.StateSpace, suboptimality: float = 1.1):
         ``gamma_min``, ``gamma``, ``ncf_margin`` (achieved, from the closed loop) and
         ``ncf_margin_claimed`` (``1/gamma``).
     """
-    G = control_path(dp)
-    Gs = W2 * G
-    Gs = ct.ss(Gs.A, Gs.B, Gs.C, np.zeros_like(Gs.D)) if np.abs(Gs.D).max() == 0 else Gs
+    Gs = shaped_plant(dp, W2)
     Kinf, gmin, g = ncf_controller(Gs, suboptimality)
     b = ncf_margin(Gs, Kinf)
     K = balanced(Kinf * W2)
