@@ -54,12 +54,12 @@ def test_an_option_of_another_method_is_an_error_naming_file_and_key(tmp_path):
 def test_method_options_rejects_an_unknown_key_and_keeps_the_methods_own(tmp_path):
     spec = load_design(designs_dir() / "hinf_default.toml")
     assert method_options("hinf", spec.synthesis) == {
-        "suboptimality": 1.02, "loop_shaping": True, "acceleration_gain": 9.0,
-        "acceleration_gain_rotation": 9.0, "acceleration_rolloff_hz": 4.0,
-        "acceleration_zeros_hz": (0.1, 31.0, 150.0), "acceleration_poles_hz": (0.9, 3.6, 3.6),
+        "suboptimality": 1.02, "loop_shaping": True, "acceleration_gain": 11.6,
+        "acceleration_gain_rotation": 11.6, "acceleration_rolloff_hz": 4.0,
+        "acceleration_zeros_hz": (0.1, 31.0, 150.0), "acceleration_poles_hz": (0.7, 3.6, 3.6),
         "acceleration_zeros_hz_rotation": (0.1, 31.0, 150.0),
-        "acceleration_poles_hz_rotation": (0.9, 3.6, 3.6), "velocity_gain": 2.0,
-        "velocity_gain_rotation": 2.4, "position_gain": 0.08, "position_gain_rotation": 0.07,
+        "acceleration_poles_hz_rotation": (0.7, 3.6, 3.6), "velocity_gain": 2.5,
+        "velocity_gain_rotation": 2.7, "position_gain": 0.09, "position_gain_rotation": 0.085,
         "blend_hz": 0.005}
     assert method_options("lqg", spec.synthesis) == {}
     with pytest.raises(DesignFileError, match="colour"):
