@@ -26,7 +26,8 @@ Postlethwaite, §9.4.2): with ``b = b(G_s, K∞)``, every channel keeps a gain m
 least ``(1 + b)/(1 − b)`` and a phase margin of at least ``2 arcsin b`` — the test of this
 module checks it on a plant with known answers.  The shaping decides the performance (where
 ``|G_s|`` ≫ 1 the loop gain stays ≈ ``|G_s|`` within a factor set by γ); the robustification
-only repairs the crossover.
+only repairs the crossover (:func:`controller_gain_bound` says how far the gain may fall
+where it is high).
 
 References
 ----------
@@ -39,6 +40,9 @@ References
    2005, §9.4.
 .. [4] G. Vinnicombe, *Uncertainty and Feedback: H∞ loop-shaping and the ν-gap metric*,
    Imperial College Press 2001.
+.. [5] D. C. McFarlane and K. Glover, *Robust Controller Design Using Normalized Coprime
+   Factor Plant Descriptions*, Lecture Notes in Control and Information Sciences 138,
+   Springer 1990 (the bound of :func:`controller_gain_bound`).
 """
 
 from __future__ import annotations
