@@ -76,7 +76,7 @@ assert m["norm"] < float("inf")  # finite: the closed loop is stable
 # %% [markdown]
 # ## What the robustification does to the shaping
 #
-# The shaping `G_s = W2 G` (here the classical isolation loop, shaped as `robust_default`'s)
+# The shaping `G_s = W2 G` (here the classical isolation loop with robust_default's filter)
 # sets the loop where it is high; the NCF step keeps it only up to a factor: wherever
 # `σ(G_s) > √(γ² − 1)`, every controller with margin `1/γ` has
 # `σ(K∞) ≥ (σ(G_s) − √(γ² − 1)) / (√(γ² − 1) σ(G_s) + 1)` (McFarlane–Glover;
