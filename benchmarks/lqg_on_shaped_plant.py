@@ -41,7 +41,7 @@ import robustness_check as rc  # noqa: E402
 from aris_ctrl.design import synthesis as syn  # noqa: E402
 from aris_ctrl.design.loop import discretize  # noqa: E402
 from aris_ctrl.design.loopshaping import shaped_plant  # noqa: E402
-from aris_ctrl.design.methods import method_options  # noqa: E402
+from aris_ctrl.design.methods import method_options, shaping_options  # noqa: E402
 from aris_ctrl.design.scaling import balanced  # noqa: E402
 from aris_ctrl.design.spec import design_model, design_plant, load_design  # noqa: E402
 
@@ -70,8 +70,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     spec = load_design(a.design)
     method = "classical" if spec.method == "classical" else "hinf"
-    shaping = {k: v for k, v in method_options(method, spec.synthesis).items()
-               if k not in ("loop_shaping", "suboptimality")}
+    shaping = shaping_options(method_options(method, spec.synthesis))
     model = design_model(spec)
     dp = design_plant(spec, rc.linear_model(model), model)
     K = lqg_on_shaped_plant(dp, syn.classical(dp, **shaping).controller, a.rho2, a.q2)

@@ -93,17 +93,21 @@ import numpy as np  # noqa: E402
 from aris_ctrl.design import synthesis as syn  # noqa: E402
 from aris_ctrl.design.loopshaping import (  # noqa: E402
     controller_gain_bound, ncf_controller, shaped_plant)
-from aris_ctrl.design.methods import method_options  # noqa: E402
+from aris_ctrl.design.methods import method_options, shaping_options  # noqa: E402
 
 opts = method_options("hinf", spec.synthesis)
-shaping = {k: v for k, v in opts.items() if k not in ("loop_shaping", "suboptimality")}
 dp = rep.design_plant
-Gs = shaped_plant(dp, -syn.classical(dp, **shaping).controller)
+Gs = shaped_plant(dp, -syn.classical(dp, **shaping_options(opts)).controller)
 Kinf, gmin, gam = ncf_controller(Gs, opts["suboptimality"])
 f = np.logspace(-3, np.log10(500), 300)
-sv = lambda H: np.array([np.linalg.svd(H(2j * np.pi * x), compute_uv=False)  # noqa: E731
-                         for x in f])
-sg, sk = sv(Gs), sv(Kinf)
+
+
+def singular_values(H):
+    """σ(H(j2πf)) on the grid f, largest first."""
+    return np.array([np.linalg.svd(H(2j * np.pi * x), compute_uv=False) for x in f])
+
+
+sg, sk = singular_values(Gs), singular_values(Kinf)
 bound = controller_gain_bound(sg[:, -1], gam)
 plt.loglog(f, sg[:, -1], label="σ_min(G_s), the shaping")
 plt.loglog(f, sk[:, -1], label="σ_min(K∞)")

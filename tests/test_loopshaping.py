@@ -126,12 +126,11 @@ def test_the_ncf_step_keeps_the_shaping_only_down_to_its_bound(aris_design_plant
     there, which is why the file's shaping gains are raised above robust_default's."""
     from aris_ctrl.design import synthesis as syn
     from aris_ctrl.design.loopshaping import controller_gain_bound, shaped_plant
-    from aris_ctrl.design.methods import method_options
+    from aris_ctrl.design.methods import method_options, shaping_options
 
     spec, dp = aris_design_plant
     opts = method_options("hinf", spec.synthesis)
-    shaping = {k: v for k, v in opts.items() if k not in ("loop_shaping", "suboptimality")}
-    Gs = shaped_plant(dp, -syn.classical(dp, **shaping).controller)
+    Gs = shaped_plant(dp, -syn.classical(dp, **shaping_options(opts)).controller)
     f = np.logspace(-3, 2.5, 120)
     sg = np.array([np.linalg.svd(Gs(2j * np.pi * x), compute_uv=False).min() for x in f])
     band = (f >= 0.1) & (f <= 10.0)
@@ -144,4 +143,9 @@ def test_the_ncf_step_keeps_the_shaping_only_down_to_its_bound(aris_design_plant
         assert has[band].all()
         assert np.all(sk[has] >= bound[has] * (1 - 1e-6))
         assert sk[band].max() < 0.8
-        assert np.all(bound[has] < 1 / math.sqrt(g * g - 1))
+    # the bound's closed form at its ends: 0 at σ(G_s) = √(γ² − 1)⁺, 1/√(γ² − 1) as σ → ∞,
+    # none below
+    r = math.sqrt(g * g - 1)
+    assert controller_gain_bound(r * (1 + 1e-9), g) == pytest.approx(0.0, abs=1e-8)
+    assert controller_gain_bound(1e12, g) == pytest.approx(1 / r, rel=1e-9)
+    assert np.isnan(controller_gain_bound(0.5 * r, g))

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from ..errors import DesignFileError
 
 __all__ = ["Option", "Method", "REGISTRY", "METHOD_NAMES", "DESIGN_OPTIONS",
-           "SYNTHESIS_KEYS", "output_feedback_methods", "method_options", "REDUCTION_OPTIONS"]
+           "SYNTHESIS_KEYS", "output_feedback_methods", "method_options", "shaping_options",
+           "REDUCTION_OPTIONS"]
 
 
 @dataclass(frozen=True)
@@ -207,3 +208,10 @@ def method_options(method: str, synthesis: dict, path=None) -> dict:
                                   f"a known option ({', '.join(sorted(SYNTHESIS_KEYS))})")
     own = {o.name for o in REGISTRY[method].options} | {o.name for o in REDUCTION_OPTIONS}
     return {k: v for k, v in synthesis.items() if k in own}
+
+
+def shaping_options(options: dict) -> dict:
+    """The classical loop's options among ``options`` (e.g. ``hinf``'s with ``loop_shaping``:
+    its shaping), as :func:`aris_ctrl.design.synthesis.classical` takes them."""
+    own = {o.name for o in _CLASSICAL}
+    return {k: v for k, v in options.items() if k in own}
